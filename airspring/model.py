@@ -1,0 +1,203 @@
+"""The frozen model object shared by both quarter cars.
+
+A :class:`Model` holds CasADi symbols and expressions, not numbers: states ``x``,
+inputs ``u`` (road displacement and rate), parameters ``p``, the right-hand side
+``xdot = f(x, u, p)`` and named outputs. Numbers enter through
+:meth:`Model.parameter_vector`, which checks that every parameter is given once.
+
+The smooth stand-ins of :mod:`airspring.smooth` take their width from the symbol
+``eps``; :attr:`Model.rhs` has it fixed at ``settings["eps"]`` while
+:attr:`Model.rhs_eps` keeps it as a fourth input, so a continuation in ``eps``
+needs no rebuild.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from airspring.errors import ParameterError
+
+__all__ = ["Model", "INPUT_NAMES", "SMOOTHING_MODES", "check_smoothing"]
+
+INPUT_NAMES = ("road_displacement", "road_rate")
+SMOOTHING_MODES = ("exact", "smooth")
+
+
+def check_smoothing(smoothing: str, eps: float) -> None:
+    """Validate the smoothing settings shared by both model builders."""
+    if smoothing not in SMOOTHING_MODES:
+        raise ParameterError(
+            f"smoothing must be one of {', '.join(SMOOTHING_MODES)}; got {smoothing!r}"
+        )
+    if not (isinstance(eps, (int, float)) and math.isfinite(eps) and eps > 0):
+        raise ParameterError(f"eps must be a finite number > 0 m/s; got {eps!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class Model:
+    """A quarter-car model as CasADi symbols (immutable).
+
+    Attributes
+    ----------
+    name : str
+        ``"passive_quarter_car"`` or ``"air_quarter_car"``.
+    states, inputs, parameters, outputs : tuple of str
+        Names, in the order of the symbol vectors ``x``, ``u``, ``p`` and of the
+        output function's outputs.
+    x, u, p : casadi.SX
+        Column vectors of symbols, each element named like its entry in the
+        corresponding name tuple.
+    eps : casadi.SX
+        Symbol of the smoothing width (m/s); absent from the expressions when the
+        model is exact.
+    xdot : casadi.SX
+        Right-hand side expression in ``x, u, p, eps``.
+    output_expressions : mapping of str to casadi.SX
+        One scalar expression per output name.
+    jump_size, x_after_jump : casadi.SX
+        The state just after a jump of the road by ``jump_size`` (m), as an
+        expression in ``x``, ``p`` and ``jump_size``: the Dirac impulse of the road
+        rate through the tyre damper kicks the wheel velocity by
+        ``c_t * jump / m_u`` (model.md section 4); positions do not jump.
+    settings : mapping
+        How the model was built (smoothing, eps, beta, constants, ...).
+    units : mapping of str to str
+        Unit of every state, input, parameter and output.
+    """
+
+    name: str
+    states: tuple[str, ...]
+    inputs: tuple[str, ...]
+    parameters: tuple[str, ...]
+    outputs: tuple[str, ...]
+    x: ca.SX = field(repr=False)
+    u: ca.SX = field(repr=False)
+    p: ca.SX = field(repr=False)
+    eps: ca.SX = field(repr=False)
+    xdot: ca.SX = field(repr=False)
+    output_expressions: Mapping[str, ca.SX] = field(repr=False)
+    jump_size: ca.SX = field(repr=False)
+    x_after_jump: ca.SX = field(repr=False)
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    units: Mapping[str, str] = field(default_factory=dict, repr=False)
+
+    @property
+    def n_states(self) -> int:
+        return len(self.states)
+
+    @property
+    def smooth(self) -> bool:
+        return self.settings.get("smoothing") == "smooth"
+
+    def _fixed_eps(self, expression: ca.SX) -> ca.SX:
+        return ca.substitute(expression, self.eps, ca.SX(self.settings.get("eps", 1e-3)))
+
+    @cached_property
+    def rhs(self) -> ca.Function:
+        """``xdot = rhs(x, u, p)`` with the smoothing width fixed at its setting."""
+        return ca.Function(
+            f"{self.name}_rhs",
+            [self.x, self.u, self.p],
+            [self._fixed_eps(self.xdot)],
+            ["x", "u", "p"],
+            ["xdot"],
+        )
+
+    @cached_property
+    def rhs_eps(self) -> ca.Function:
+        """``xdot = rhs_eps(x, u, p, eps)``: the smoothing width as an input."""
+        return ca.Function(
+            f"{self.name}_rhs_eps",
+            [self.x, self.u, self.p, self.eps],
+            [self.xdot],
+            ["x", "u", "p", "eps"],
+            ["xdot"],
+        )
+
+    @cached_property
+    def output_function(self) -> ca.Function:
+        """``outputs(x, u, p)`` returning every named output (eps at its setting)."""
+        expressions = [self._fixed_eps(self.output_expressions[n]) for n in self.outputs]
+        return ca.Function(
+            f"{self.name}_outputs", [self.x, self.u, self.p], expressions, ["x", "u", "p"], list(self.outputs)
+        )
+
+    @cached_property
+    def output_function_eps(self) -> ca.Function:
+        """``outputs(x, u, p, eps)`` with the smoothing width as an input."""
+        expressions = [self.output_expressions[n] for n in self.outputs]
+        return ca.Function(
+            f"{self.name}_outputs_eps",
+            [self.x, self.u, self.p, self.eps],
+            expressions,
+            ["x", "u", "p", "eps"],
+            list(self.outputs),
+        )
+
+    @cached_property
+    def jump_function(self) -> ca.Function:
+        """``x_plus = jump(x, jump_size, p)``: the state just after a road jump."""
+        return ca.Function(
+            f"{self.name}_jump",
+            [self.x, self.jump_size, self.p],
+            [self.x_after_jump],
+            ["x", "jump_size", "p"],
+            ["x_plus"],
+        )
+
+    def state_index(self, name: str) -> int:
+        """Position of a state by name; a clear error for an unknown one."""
+        try:
+            return self.states.index(name)
+        except ValueError:
+            raise ParameterError(
+                f"{self.name} has no state {name!r}; states: {', '.join(self.states)}"
+            ) from None
+
+    def parameter_vector(self, values: Mapping[str, float]) -> np.ndarray:
+        """Order a mapping of parameter values as the vector ``p``.
+
+        Every parameter must be given exactly once and be finite; extra keys are
+        an error (a misspelt name would otherwise be ignored).
+        """
+        missing = [n for n in self.parameters if n not in values]
+        extra = sorted(set(values) - set(self.parameters))
+        if missing or extra:
+            parts = []
+            if missing:
+                parts.append(f"missing {', '.join(missing)}")
+            if extra:
+                parts.append(f"unknown {', '.join(extra)}")
+            raise ParameterError(
+                f"parameters of {self.name}: {'; '.join(parts)}; "
+                f"expected exactly: {', '.join(self.parameters)}"
+            )
+        vector = np.array([float(values[n]) for n in self.parameters])
+        bad = [n for n, v in zip(self.parameters, vector) if not math.isfinite(v)]
+        if bad:
+            raise ParameterError(f"parameters of {self.name} must be finite; got {bad[0]} = {values[bad[0]]}")
+        return vector
+
+    def initial_state(self, road_displacement: float = 0.0) -> np.ndarray:
+        """At rest on a road of constant height: every displacement equals it.
+
+        With ``z_s = z_u = z_r`` and the internal coordinate ``w = 0`` no spring is
+        deflected, so this is an equilibrium of both cars for a constant road.
+        """
+        state = np.zeros(self.n_states)
+        for name in ("body_displacement", "wheel_displacement"):
+            state[self.state_index(name)] = road_displacement
+        return state
+
+
+def symbols(names: tuple[str, ...]) -> tuple[ca.SX, dict[str, ca.SX]]:
+    """A column of scalar SX symbols named after ``names`` and a name->symbol map."""
+    elements = [ca.SX.sym(n) for n in names]
+    return ca.vertcat(*elements), dict(zip(names, elements))

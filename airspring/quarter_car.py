@@ -1,0 +1,155 @@
+"""The passive quarter car of the article (eq. 7-8; model.md section 1).
+
+States ``x = [z_s, z_u, v_s, v_u]``; inputs ``u = [z_r, v_r]``. With suspension
+deflection ``d = z_s - z_u`` and tyre deflection ``e = z_u - z_r``::
+
+    F_s = k_s (d + zeta_s d^3) + c_s (d' + zeta_c sgnsq(d'))
+    F_t = k_t (e + zeta_t e^3) + c_t (e' + zeta_tc sgnsq(e'))
+    m_s z_s'' = -F_s
+    m_u z_u'' =  F_s - F_t
+
+The article uses one ``zeta`` for all four nonlinear terms although its unit
+differs per term (1/m^2 on the springs, s/m on the dampers); here each term has
+its own parameter, and the parameter sets fill all four from one ``zeta`` unless
+a term is overridden.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+
+from airspring.model import INPUT_NAMES, Model, check_smoothing, symbols
+from airspring.smooth import sgnsq
+
+__all__ = ["build_passive_quarter_car", "tyre_force", "PASSIVE_STATES", "PASSIVE_PARAMETERS"]
+
+PASSIVE_STATES = ("body_displacement", "wheel_displacement", "body_velocity", "wheel_velocity")
+TYRE_PARAMETERS = (
+    "unsprung_mass",
+    "tyre_stiffness",
+    "tyre_damping_coefficient",
+    "tyre_spring_nonlinearity",
+    "tyre_damper_nonlinearity",
+)
+PASSIVE_PARAMETERS = (
+    "sprung_mass",
+    "unsprung_mass",
+    "spring_stiffness",
+    "damping_coefficient",
+    "tyre_stiffness",
+    "tyre_damping_coefficient",
+    "spring_nonlinearity",
+    "damper_nonlinearity",
+    "tyre_spring_nonlinearity",
+    "tyre_damper_nonlinearity",
+)
+OUTPUTS = ("body_displacement", "body_acceleration", "suspension_deflection", "tyre_force")
+
+UNITS = {
+    "body_displacement": "m",
+    "wheel_displacement": "m",
+    "body_velocity": "m/s",
+    "wheel_velocity": "m/s",
+    "road_displacement": "m",
+    "road_rate": "m/s",
+    "sprung_mass": "kg",
+    "unsprung_mass": "kg",
+    "spring_stiffness": "N/m",
+    "damping_coefficient": "N s/m",
+    "tyre_stiffness": "N/m",
+    "tyre_damping_coefficient": "N s/m",
+    "spring_nonlinearity": "1/m^2",
+    "damper_nonlinearity": "s/m",
+    "tyre_spring_nonlinearity": "1/m^2",
+    "tyre_damper_nonlinearity": "s/m",
+    "body_acceleration": "m/s^2",
+    "suspension_deflection": "m",
+    "tyre_force": "N",
+}
+
+
+def tyre_force(
+    tyre_deflection: Any, tyre_deflection_rate: Any, values: dict[str, Any], eps: Any | None
+) -> Any:
+    """``F_t = k_t (e + zeta_t e^3) + c_t (e' + zeta_tc sgnsq(e'))`` (eq. 8).
+
+    Positive when the tyre is stretched (``e = z_u - z_r > 0``); dynamic part only
+    (displacements are measured from static equilibrium). Shared by both cars.
+    """
+    e, e_rate = tyre_deflection, tyre_deflection_rate
+    return values["tyre_stiffness"] * (e + values["tyre_spring_nonlinearity"] * e**3) + values[
+        "tyre_damping_coefficient"
+    ] * (e_rate + values["tyre_damper_nonlinearity"] * sgnsq(e_rate, eps))
+
+
+def build_passive_quarter_car(*, smoothing: str = "exact", eps: float = 1e-3) -> Model:
+    """Build the passive quarter car as CasADi symbols.
+
+    Parameters
+    ----------
+    smoothing : {"exact", "smooth"}
+        ``"exact"`` uses ``v |v|``; ``"smooth"`` its stand-in ``v sqrt(v^2 + eps^2)``.
+    eps : float
+        Smoothing width in m/s (used when ``smoothing="smooth"``; also the value the
+        ``rhs`` function fixes, while ``rhs_eps`` takes it as an input).
+
+    Examples
+    --------
+    >>> model = build_passive_quarter_car()
+    >>> model.states
+    ('body_displacement', 'wheel_displacement', 'body_velocity', 'wheel_velocity')
+    >>> model.rhs.size1_out(0)
+    4
+    """
+    check_smoothing(smoothing, eps)
+    x, xs = symbols(PASSIVE_STATES)
+    u, us = symbols(INPUT_NAMES)
+    p, ps = symbols(PASSIVE_PARAMETERS)
+    width = ca.SX.sym("eps")
+    used_width = width if smoothing == "smooth" else None
+
+    deflection = xs["body_displacement"] - xs["wheel_displacement"]
+    deflection_rate = xs["body_velocity"] - xs["wheel_velocity"]
+    spring_force = ps["spring_stiffness"] * (deflection + ps["spring_nonlinearity"] * deflection**3)
+    damper_force = ps["damping_coefficient"] * (
+        deflection_rate + ps["damper_nonlinearity"] * sgnsq(deflection_rate, used_width)
+    )
+    suspension_force = spring_force + damper_force
+    f_tyre = tyre_force(
+        xs["wheel_displacement"] - us["road_displacement"],
+        xs["wheel_velocity"] - us["road_rate"],
+        ps,
+        used_width,
+    )
+    body_acceleration = -suspension_force / ps["sprung_mass"]
+    wheel_acceleration = (suspension_force - f_tyre) / ps["unsprung_mass"]
+    xdot = ca.vertcat(xs["body_velocity"], xs["wheel_velocity"], body_acceleration, wheel_acceleration)
+    jump = ca.SX.sym("jump_size")
+    kick = ca.SX.zeros(x.numel())
+    kick[PASSIVE_STATES.index("wheel_velocity")] = ps["tyre_damping_coefficient"] * jump / ps["unsprung_mass"]
+    x_after_jump = x + kick
+    outputs = {
+        "body_displacement": xs["body_displacement"],
+        "body_acceleration": body_acceleration,
+        "suspension_deflection": deflection,
+        "tyre_force": f_tyre,
+    }
+    return Model(
+        name="passive_quarter_car",
+        states=PASSIVE_STATES,
+        inputs=INPUT_NAMES,
+        parameters=PASSIVE_PARAMETERS,
+        outputs=OUTPUTS,
+        x=x,
+        u=u,
+        p=p,
+        eps=width,
+        xdot=xdot,
+        output_expressions=outputs,
+        jump_size=jump,
+        x_after_jump=x_after_jump,
+        settings={"smoothing": smoothing, "eps": float(eps)},
+        units=UNITS,
+    )
