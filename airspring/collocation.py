@@ -1,0 +1,303 @@
+"""Direct collocation of a quarter car on a mesh: model + mesh -> NLP pieces.
+
+One interval ``[t_k, t_k + h_k]`` carries the state at its start ``X_k0`` and at
+``d`` collocation points ``X_kj``; the state is the Lagrange polynomial through
+them on ``tau = [0, tau_1 .. tau_d]``. The collocation equations are::
+
+    sum_i C[i, j] X_ki = h_k f(X_kj, u(t_k + h_k tau_j), p)     j = 1 .. d
+    X_(k+1)0 = sum_i D[i] X_ki  (+ the road's jump map at a jump)
+
+Exact roads are not smeared over the mesh: the horizon is split into phases at
+the road's jump times (:func:`make_mesh`), every interval lies inside one smooth
+piece of the road, and at a phase boundary the continuity condition carries the
+jump map of model.md section 4 (the wheel-velocity kick ``c_t * jump / m_u``).
+The exact square and sawtooth then need no smoothing at all, and the mesh needs
+no refinement at the edges, only a mesh edge at each jump.
+
+The squared error of two collocation polynomials is integrated exactly by the
+Gram matrix ``Q[i, j] = int_0^1 L_i L_j dtau`` of the basis.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+from numpy.polynomial import polynomial as P
+
+from airspring.errors import ParameterError, SolveError
+from airspring.model import Model
+
+__all__ = [
+    "CollocationScheme",
+    "collocation_scheme",
+    "Mesh",
+    "make_mesh",
+    "road_inputs",
+    "interval_function",
+    "march",
+    "CollocationTrajectory",
+    "SCHEMES",
+]
+
+SCHEMES = ("radau", "legendre")
+
+
+@dataclass(frozen=True, eq=False)
+class CollocationScheme:
+    """Points and matrices of a collocation scheme on ``[0, 1]``.
+
+    ``tau`` has the start point 0 first; ``derivative[i, j]`` is ``L_i'(tau_j)``
+    for ``j = 1..d`` (shape ``(d + 1, d)``), ``end[i] = L_i(1)``, ``gram[i, j] =
+    int_0^1 L_i L_j``, ``basis`` the polynomial coefficients of each ``L_i``.
+    """
+
+    name: str
+    degree: int
+    tau: np.ndarray
+    derivative: np.ndarray
+    end: np.ndarray
+    gram: np.ndarray
+    basis: tuple[np.ndarray, ...]
+
+    def interpolation_matrix(self, tau: np.ndarray) -> np.ndarray:
+        """``L_i(tau)`` for each basis polynomial ``i`` (rows) and point (columns)."""
+        tau = np.asarray(tau, dtype=float)
+        return np.vstack([P.polyval(tau, coefficients) for coefficients in self.basis])
+
+
+def collocation_scheme(degree: int = 3, scheme: str = "radau") -> CollocationScheme:
+    """Build the Radau IIA or Gauss-Legendre scheme of a given degree."""
+    if scheme not in SCHEMES:
+        raise ParameterError(f"collocation scheme must be one of {', '.join(SCHEMES)}; got {scheme!r}")
+    if not (isinstance(degree, int) and 1 <= degree <= 9):
+        raise ParameterError(f"collocation degree must be an integer within [1, 9]; got {degree!r}")
+    tau = np.array([0.0, *ca.collocation_points(degree, scheme)])
+    basis = []
+    for i in range(degree + 1):
+        coefficients = np.array([1.0])
+        for j in range(degree + 1):
+            if j != i:
+                coefficients = P.polymul(coefficients, np.array([-tau[j], 1.0]) / (tau[i] - tau[j]))
+        basis.append(coefficients)
+    derivative = np.array([[P.polyval(tau[j], P.polyder(basis[i])) for j in range(1, degree + 1)] for i in range(degree + 1)])
+    end = np.array([P.polyval(1.0, b) for b in basis])
+    gram = np.empty((degree + 1, degree + 1))
+    for i in range(degree + 1):
+        for j in range(degree + 1):
+            antiderivative = P.polyint(P.polymul(basis[i], basis[j]))
+            gram[i, j] = P.polyval(1.0, antiderivative) - P.polyval(0.0, antiderivative)
+    return CollocationScheme(scheme, degree, tau, derivative, end, gram, tuple(basis))
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """Intervals over a horizon, split at the road's jumps.
+
+    ``start[k]`` and ``length[k]`` define interval ``k``; ``jump_before[k]`` is the
+    size of the road jump at ``start[k]`` (0 where the road is continuous), and
+    ``phase[k]`` is the road piece the interval lies in.
+    """
+
+    start: np.ndarray
+    length: np.ndarray
+    jump_before: np.ndarray
+    phase: np.ndarray
+    piece: np.ndarray
+    scheme: CollocationScheme
+    horizon: tuple[float, float]
+
+    @property
+    def n_intervals(self) -> int:
+        return int(self.start.size)
+
+    @property
+    def times(self) -> np.ndarray:
+        """Times of every point ``(k, j)``, shape ``(n_intervals, d + 1)``."""
+        return self.start[:, None] + self.length[:, None] * self.scheme.tau[None, :]
+
+
+def make_mesh(
+    road,
+    horizon: float,
+    *,
+    intervals_per_second: float = 40.0,
+    degree: int = 3,
+    scheme: str = "radau",
+    grading: float = 1.0,
+    t_start: float = 0.0,
+) -> Mesh:
+    """A mesh with an edge at every jump of ``road`` and about ``intervals_per_second``.
+
+    Each smooth piece of the road gets ``max(1, round(length * intervals_per_second))``
+    intervals. ``grading > 1`` makes them grow geometrically by that ratio from the
+    start of each piece that follows a jump, where the wheel rings after the kick.
+    """
+    if not (math.isfinite(horizon) and horizon > 0):
+        raise ParameterError(f"horizon must be a finite number > 0 s; got {horizon}")
+    if not (math.isfinite(intervals_per_second) and intervals_per_second > 0):
+        raise ParameterError(f"intervals_per_second must be > 0; got {intervals_per_second}")
+    if not (math.isfinite(grading) and 1.0 <= grading <= 10.0):
+        raise ParameterError(f"grading must be within [1, 10]; got {grading}")
+    collocation = collocation_scheme(degree, scheme)
+    t_end = t_start + horizon
+    jumps = {float(j.time): float(j.size) for j in road.jumps(t_start, t_end)}
+    starts, lengths, jump_before, phases, pieces = [], [], [], [], []
+    for phase, (t_a, t_b, piece) in enumerate(road.pieces(t_start, t_end)):
+        count = max(1, int(round((t_b - t_a) * intervals_per_second)))
+        graded = grading != 1.0 and t_a in jumps
+        weights = grading ** np.arange(count) if graded else np.ones(count)
+        edges = t_a + (t_b - t_a) * np.concatenate([[0.0], np.cumsum(weights) / weights.sum()])
+        edges[-1] = t_b
+        for k in range(count):
+            starts.append(edges[k])
+            lengths.append(edges[k + 1] - edges[k])
+            jump_before.append(jumps.get(t_a, 0.0) if k == 0 else 0.0)
+            phases.append(phase)
+            pieces.append(piece)
+    return Mesh(
+        start=np.array(starts),
+        length=np.array(lengths),
+        jump_before=np.array(jump_before),
+        phase=np.array(phases, dtype=int),
+        piece=np.array(pieces, dtype=int),
+        scheme=collocation,
+        horizon=(t_start, t_end),
+    )
+
+
+def road_inputs(road, mesh: Mesh) -> np.ndarray:
+    """Road displacement and rate at the collocation points, shape ``(2, N * d)``.
+
+    Column ``k * d + (j - 1)`` belongs to point ``j`` of interval ``k``. A point at
+    an interval's right end takes the road's left limit there, so the end of a
+    phase sees the road before its jump.
+    """
+    tau = mesh.scheme.tau[1:]
+    times = mesh.start[:, None] + mesh.length[:, None] * tau[None, :]
+    at_end = np.broadcast_to(np.isclose(tau, 1.0)[None, :], times.shape)
+    flat = times.ravel()
+    left = at_end.ravel()
+    displacement = np.empty(flat.size)
+    rate = np.empty(flat.size)
+    for side, mask in (("right", ~left), ("left", left)):
+        if mask.any():
+            displacement[mask] = road.displacement(flat[mask], side=side)
+            rate[mask] = road.rate(flat[mask], side=side)
+    return np.vstack([displacement, rate])
+
+
+def interval_function(model: Model, scheme: CollocationScheme) -> ca.Function:
+    """Scaled collocation equations of one interval as a CasADi Function.
+
+    ``(x0, xc, h, u, p, eps, scale) -> (residual, x_end)`` where states are scaled,
+    ``x = scale * x_scaled``; ``xc`` and ``u`` have one column per collocation
+    point, ``residual`` (``n_x`` by ``d``) is divided by ``scale`` so it is of the
+    order of the scaled states, ``x_end`` is scaled. With ``scale = 1`` it is
+    the plain transcription.
+    """
+    n_x, degree = model.n_states, scheme.degree
+    x0 = ca.MX.sym("x0", n_x)
+    xc = ca.MX.sym("xc", n_x, degree)
+    h = ca.MX.sym("h")
+    u = ca.MX.sym("u", len(model.inputs), degree)
+    p = ca.MX.sym("p", len(model.parameters))
+    eps = ca.MX.sym("eps")
+    scale = ca.MX.sym("scale", n_x)
+    points = ca.horzcat(x0, xc)
+    slopes = ca.mtimes(points, ca.DM(scheme.derivative))
+    rhs = model.rhs_eps.map(degree)
+    derivatives = rhs(ca.repmat(scale, 1, degree) * xc, u, ca.repmat(p, 1, degree), eps)
+    residual = slopes - h * derivatives / ca.repmat(scale, 1, degree)
+    x_end = ca.mtimes(points, ca.DM(scheme.end))
+    return ca.Function(
+        f"{model.name}_interval",
+        [x0, xc, h, u, p, eps, scale],
+        [residual, x_end],
+        ["x0", "xc", "h", "u", "p", "eps", "scale"],
+        ["residual", "x_end"],
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class CollocationTrajectory:
+    """States at every point of a mesh, shape ``(n_x, N, d + 1)``, and its evaluation."""
+
+    mesh: Mesh
+    states: np.ndarray
+    state_names: tuple[str, ...]
+    diagnostics: dict = field(default_factory=dict)
+
+    def values(self, name: str) -> np.ndarray:
+        """A state at every point, shape ``(N, d + 1)``."""
+        return self.states[self.state_names.index(name)]
+
+    def evaluate(self, name: str, times: np.ndarray) -> np.ndarray:
+        """A state's collocation polynomial at arbitrary times in the horizon.
+
+        A time at an interval's start takes the interval that starts there, so at
+        a road jump it gives the value just after the jump.
+        """
+        times = np.asarray(times, dtype=float)
+        k = np.clip(np.searchsorted(self.mesh.start, times, side="right") - 1, 0, self.mesh.n_intervals - 1)
+        tau = (times - self.mesh.start[k]) / self.mesh.length[k]
+        basis = self.mesh.scheme.interpolation_matrix(tau)  # (d + 1, n)
+        return np.sum(self.values(name)[k, :].T * basis, axis=0)
+
+
+def march(
+    model: Model,
+    mesh: Mesh,
+    inputs: np.ndarray,
+    parameters: np.ndarray,
+    initial_state: np.ndarray,
+    *,
+    eps: float | None = None,
+    tolerance: float = 1e-12,
+) -> CollocationTrajectory:
+    """Solve the collocation equations forward, one Newton solve per interval.
+
+    This gives a trajectory that satisfies the discretised dynamics to the
+    rootfinder's tolerance, the starting point Ipopt needs (model.md section 7:
+    interpolating an integrator's trajectory instead leaves ``inf_pr`` near 1e2).
+    ``diagnostics["max_residual"]`` reports the largest residual left.
+    """
+    scheme = mesh.scheme
+    n_x, degree = model.n_states, scheme.degree
+    width = float(model.settings.get("eps", 1e-3) if eps is None else eps)
+    step = interval_function(model, scheme)
+    unknown = ca.MX.sym("xc", n_x * degree)
+    x0 = ca.MX.sym("x0", n_x)
+    h = ca.MX.sym("h")
+    u = ca.MX.sym("u", len(model.inputs) * degree)
+    p = ca.MX.sym("p", len(model.parameters))
+    ones = ca.DM.ones(n_x)
+    residual, _ = step(x0, ca.reshape(unknown, n_x, degree), h, ca.reshape(u, len(model.inputs), degree), p, width, ones)
+    equations = ca.Function("equations", [unknown, ca.vertcat(x0, h, u, p)], [ca.vec(residual)])
+    solver = ca.rootfinder("march", "newton", equations, {"abstol": tolerance, "max_iter": 50, "error_on_fail": False})
+    end = ca.Function("end", [x0, unknown], [ca.mtimes(ca.horzcat(x0, ca.reshape(unknown, n_x, degree)), ca.DM(scheme.end))])
+    jump = model.jump_function
+    check = ca.Function("check", [unknown, ca.vertcat(x0, h, u, p)], [ca.norm_inf(ca.vec(residual))])
+
+    states = np.empty((n_x, mesh.n_intervals, degree + 1))
+    state = np.asarray(initial_state, dtype=float).ravel()
+    worst = 0.0
+    for k in range(mesh.n_intervals):
+        if k > 0 and mesh.jump_before[k] != 0.0:
+            state = np.array(jump(state, mesh.jump_before[k], parameters)).ravel()
+        arguments = np.concatenate([state, [mesh.length[k]], inputs[:, k * degree : (k + 1) * degree].T.ravel(), parameters])
+        guess = np.tile(state, degree)
+        solution = np.array(solver(guess, arguments)).ravel()
+        remaining = float(check(solution, arguments))
+        if not np.isfinite(remaining) or remaining > 1e-6 * max(1.0, float(np.max(np.abs(solution)))):
+            raise SolveError(
+                f"collocation march of {model.name} failed in interval {k} "
+                f"(t = {mesh.start[k]:.6g} s): residual {remaining:.3g}"
+            )
+        worst = max(worst, remaining)
+        states[:, k, 0] = state
+        states[:, k, 1:] = solution.reshape(degree, n_x).T
+        state = np.array(end(state, solution)).ravel()
+    return CollocationTrajectory(mesh, states, model.states, {"max_residual": worst})

@@ -1,0 +1,307 @@
+"""Read an identification problem from TOML (``problems/*.toml``).
+
+The schema below is the single source of the file format: the loader validates
+against it and the docs page of the format is generated from it
+(:func:`problem_format_markdown`), so the two cannot drift apart.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from airspring.air_spring import DESIGN_PARAMETERS
+from airspring.data import data_path
+from airspring.errors import AirspringError, ProblemError
+from airspring.params import (
+    CORNER_NAMES,
+    MASS_SHARES,
+    PASSIVE_NAMES,
+    UNITS,
+    load_air_spring_constants,
+    load_vehicle,
+    quarter_car_parameters,
+)
+from airspring.problem import SCALINGS, DesignSpace, MeasuredTarget, Problem, RoadCase
+from airspring.roads import road_from_spec
+from airspring.schema import Field, Section, display_path, load_toml, render_markdown, validate
+
+__all__ = ["load_problem", "PROBLEM_SECTION", "ROAD_CASE_SECTION", "problem_format_markdown", "TABLE1_BOUNDS"]
+
+#: The article's Table 1 box (pressure absolute, in Pa: the table prints "kPa").
+TABLE1_BOUNDS: dict[str, tuple[float, float]] = {
+    "initial_pressure": (1e5, 7e5),
+    "bag_diameter": (0.05, 0.2),
+    "bag_height": (0.1, 0.75),
+    "reservoir_volume": (0.01, 0.3),
+    "pipe_length": (1.0, 5.0),
+    "pipe_diameter": (0.003, 0.025),
+}
+_DESIGN_TEXT = {
+    "initial_pressure": "Initial pressure p_i in bag and reservoir, absolute",
+    "bag_diameter": "Bag diameter D_b",
+    "bag_height": "Bag height h_b",
+    "reservoir_volume": "Reservoir volume V_r",
+    "pipe_length": "Surge-pipe length l_s",
+    "pipe_diameter": "Surge-pipe diameter d_s",
+}
+_POSITIVE = dict(minimum=0.0, exclusive_minimum=True)
+
+
+def _design_parameter_section(name: str) -> Section:
+    low, high = TABLE1_BOUNDS[name]
+    unit = UNITS[name]
+    return Section(
+        name,
+        f"{_DESIGN_TEXT[name]}: bounds and initial guess.",
+        (
+            Field("lower", unit, "Lower bound (default: Table 1).", default=low, maximum=1e9, **_POSITIVE),
+            Field("upper", unit, "Upper bound (default: Table 1).", default=high, maximum=1e9, **_POSITIVE),
+            Field(
+                "initial",
+                unit,
+                "Initial guess (default: geometric mean of the bounds).",
+                default=None,
+                maximum=1e9,
+                **_POSITIVE,
+            ),
+        ),
+    )
+
+
+PASSIVE_SECTION = Section(
+    "passive",
+    "The passive quarter car whose body response is the target, derived from a vehicle file.",
+    (
+        Field("vehicle", "", "Built-in vehicle name or a path relative to the problem file.", kind=str, default="article_vehicle"),
+        Field("corner", "", "Corner of the vehicle.", kind=str, default="front_left", choices=CORNER_NAMES),
+        Field("mass_share", "", "Sprung mass per corner: M/4, or the static axle share.", kind=str, default="quarter", choices=MASS_SHARES),
+    ),
+    (
+        Section(
+            "overrides",
+            "Replace quarter-car parameters after derivation (keys of the passive model).",
+            tuple(Field(n, UNITS[n], f"Override of {n}.", default=None, minimum=0.0, maximum=1e9) for n in PASSIVE_NAMES),
+        ),
+    ),
+)
+
+AIR_SPRING_SECTION = Section(
+    "air_spring",
+    "The air spring's constants (model.md section 2).",
+    (Field("constants", "", "Built-in constants name or a path relative to the problem file.", kind=str, default="air_spring_constants"),),
+)
+
+DESIGN_SECTION = Section(
+    "design",
+    "The six design parameters: bounds, initial guess, and how the NLP scales them.",
+    (Field("scaling", "", "Map of the box onto [0, 1] in the NLP.", kind=str, default="log", choices=SCALINGS),),
+    tuple(_design_parameter_section(n) for n in DESIGN_PARAMETERS),
+)
+
+MESH_SECTION = Section(
+    "mesh",
+    "Collocation mesh of every road.",
+    (
+        Field("scheme", "", "Collocation points.", kind=str, default="radau", choices=("radau", "legendre")),
+        Field("degree", "", "Collocation polynomial degree.", kind=int, default=3, minimum=1, maximum=9),
+        Field("intervals_per_second", "1/s", "Mesh intervals per second of horizon.", default=40.0, minimum=1.0, maximum=2000.0),
+        Field("grading", "", "Geometric growth of intervals after each road jump (1: uniform).", default=1.0, minimum=1.0, maximum=10.0),
+    ),
+)
+
+SMOOTHING_SECTION = Section(
+    "smoothing",
+    "Smooth stand-ins of the sign and power terms (model.md section 3).",
+    (
+        Field("eps", "m/s", "Smoothing widths, largest first; each solve warm-starts the next, the last is final.", kind=list, default=[1e-2, 1e-3], minimum=1e-8, maximum=10.0),
+    ),
+)
+
+SOLVER_SECTION = Section(
+    "solver",
+    "Ipopt options.",
+    (
+        Field("max_iter", "", "Largest number of Ipopt iterations per solve.", kind=int, default=500, minimum=1, maximum=100000),
+        Field("tol", "", "Ipopt's convergence tolerance.", default=1e-8, minimum=1e-14, maximum=1.0, exclusive_minimum=True),
+        Field("acceptable_tol", "", "Ipopt's acceptable tolerance.", default=1e-6, minimum=1e-14, maximum=1.0),
+        Field("mu_strategy", "", "Barrier parameter update.", kind=str, default="adaptive", choices=("adaptive", "monotone")),
+        Field("mumps_scaling", "", "MUMPS scaling option (0: off; model.md section 7).", kind=int, default=0, minimum=-2, maximum=77),
+        Field("mumps_permuting_scaling", "", "MUMPS permuting scaling (0: off).", kind=int, default=0, minimum=0, maximum=7),
+        Field("mumps_pivot_order", "", "MUMPS pivot order (2: AMF).", kind=int, default=2, minimum=0, maximum=7),
+        Field("nlp_scaling_method", "", "Ipopt's own NLP scaling (the NLP is scaled by construction).", kind=str, default="none", choices=("none", "gradient-based")),
+    ),
+)
+
+VALIDATION_SECTION = Section(
+    "validation",
+    "Re-simulation of both cars by an adaptive integrator (CVODES) at the identified design.",
+    (
+        Field("reltol", "", "Integrator relative tolerance.", default=1e-10, minimum=1e-14, maximum=1e-3),
+        Field("abstol", "", "Integrator absolute tolerance.", default=1e-12, minimum=1e-16, maximum=1e-3),
+        Field("sample_step", "s", "Time step of the validation grid.", default=1e-3, minimum=1e-5, maximum=0.1),
+        Field("max_gap", "m", "Largest allowed body-displacement gap between collocation and integrator.", default=5e-4, minimum=0.0, maximum=1.0, exclusive_minimum=True),
+    ),
+)
+
+PROBLEM_SECTION = Section(
+    "problem",
+    "An identification problem (problems/*.toml).",
+    (
+        Field("title", "", "One line saying what the problem is.", kind=str, default=""),
+        Field("horizon", "s", "Duration of every road.", default=20.0, minimum=0.0, maximum=3600.0, exclusive_minimum=True),
+    ),
+    (PASSIVE_SECTION, AIR_SPRING_SECTION, DESIGN_SECTION, MESH_SECTION, SMOOTHING_SECTION, SOLVER_SECTION, VALIDATION_SECTION),
+)
+
+#: Keys of a ``[[roads]]`` entry besides those of its road kind (see ``airspring.roads``).
+ROAD_CASE_SECTION = Section(
+    "roads",
+    "One fitted road ([[roads]]); the other keys are the road's own (kind, amplitude, ...).",
+    (
+        Field("weight", "", "Weight w_r of this road in the objective.", default=1.0, minimum=0.0, maximum=1e6),
+        Field("target_file", "", "CSV of measured body displacement to fit instead of the passive car.", kind=str, default=None),
+        Field("target_time_column", "", "Time column of target_file.", kind=str, default="time"),
+        Field("target_column", "", "Body-displacement column of target_file (m).", kind=str, default="body_displacement"),
+    ),
+)
+
+
+def problem_format_markdown() -> str:
+    """The problem-file format as Markdown tables, generated from the schema."""
+    return "\n\n".join([render_markdown(PROBLEM_SECTION), render_markdown(ROAD_CASE_SECTION, prefix="roads[]")])
+
+
+def _resolve(value: str, kind: str, base: Path) -> Path:
+    candidate = (base / value) if not Path(value).is_absolute() else Path(value)
+    if candidate.suffix == ".toml" or "/" in value or candidate.exists():
+        return candidate
+    return data_path(kind, value)
+
+
+def _read_target(path: Path, time_column: str, value_column: str, source: str) -> MeasuredTarget:
+    shown = display_path(path)
+    if not path.is_file():
+        raise ProblemError(f"target_file {shown} named in {source} does not exist")
+    times, values = [], []
+    with path.open(newline="") as handle:
+        rows = [(number, row) for number, row in enumerate(csv.reader(handle), start=1)]
+    rows = [(n, r) for n, r in rows if r and not r[0].lstrip().startswith("#") and any(c.strip() for c in r)]
+    if not rows:
+        raise ProblemError(f"{shown} is empty")
+    header = [c.strip() for c in rows[0][1]]
+    for column in (time_column, value_column):
+        if column not in header:
+            raise ProblemError(f"{shown} line {rows[0][0]}: no column {column!r}; columns found: {', '.join(header)}")
+    t_index, v_index = header.index(time_column), header.index(value_column)
+    for number, row in rows[1:]:
+        try:
+            t, v = float(row[t_index]), float(row[v_index])
+        except (ValueError, IndexError):
+            raise ProblemError(f"{shown} line {number}: expected numbers in {time_column!r} and {value_column!r}; got {row}") from None
+        if not (math.isfinite(t) and math.isfinite(v)):
+            raise ProblemError(f"{shown} line {number}: values must be finite; got {row}")
+        if times and t <= times[-1]:
+            raise ProblemError(f"{shown} line {number}: time {t:g} is not after the previous {times[-1]:g}")
+        times.append(t)
+        values.append(v)
+    if len(times) < 2:
+        raise ProblemError(f"{shown}: at least two samples are needed; got {len(times)}")
+    return MeasuredTarget(np.array(times), np.array(values), source=shown)
+
+
+def _road_cases(entries: Any, key: str, base: Path, source: str, *, fitted: bool) -> tuple:
+    if entries is None:
+        return ()
+    if not isinstance(entries, list) or not all(isinstance(e, Mapping) for e in entries):
+        raise ProblemError(f"{key} in {source} must be an array of tables ([[{key}]]); got {type(entries).__name__}")
+    result = []
+    case_keys = set(ROAD_CASE_SECTION.keys)
+    for index, entry in enumerate(entries):
+        where = f"{key}[{index}]"
+        own = {k: v for k, v in entry.items() if k in case_keys}
+        if not fitted and own:
+            raise ProblemError(f"unknown key {sorted(own)[0]!r} in [[{key}]] entry {index} of {source}: checks are not fitted")
+        case = validate(own, ROAD_CASE_SECTION, source=source, error=ProblemError, prefix=where)
+        spec = {k: v for k, v in entry.items() if k not in case_keys}
+        try:
+            road = road_from_spec(spec, source=f"{where} in {source}", base_dir=base)
+        except AirspringError as error:
+            raise ProblemError(str(error)) from error
+        if not fitted:
+            result.append(road)
+            continue
+        target = None
+        if case["target_file"] is not None:
+            target = _read_target(base / case["target_file"], case["target_time_column"], case["target_column"], source)
+        result.append(RoadCase(name=road.name, road=road, weight=case["weight"], target=target))
+    return tuple(result)
+
+
+def load_problem(path: str | Path | None = None) -> Problem:
+    """Load and validate a problem file; None gives the article's case (problems/paper.toml).
+
+    Every error names the file, the key, what is allowed and what was given.
+    """
+    file = data_path("problems", "paper") if path is None else Path(path)
+    source = display_path(file)
+    raw = load_toml(file, error=ProblemError)
+    base = file.parent
+    roads_raw, checks_raw = raw.pop("roads", None), raw.pop("checks", None)
+    values = validate(raw, PROBLEM_SECTION, source=source, error=ProblemError)
+    if roads_raw is None:
+        raise ProblemError(f"missing [[roads]] in {source}: at least one road must be fitted")
+    roads = _road_cases(roads_raw, "roads", base, source, fitted=True)
+    checks = _road_cases(checks_raw, "checks", base, source, fitted=False)
+
+    passive = values["passive"]
+    try:
+        vehicle = load_vehicle(_resolve(passive["vehicle"], "models", base))
+        parameters = quarter_car_parameters(vehicle, corner=passive["corner"], mass_share=passive["mass_share"])
+        constants = load_air_spring_constants(_resolve(values["air_spring"]["constants"], "models", base))
+    except AirspringError as error:
+        raise ProblemError(f"{source}: {error}") from error
+    for name, value in values["passive"]["overrides"].items():
+        if value is not None:
+            parameters[name] = value
+
+    design = values["design"]
+    lower, upper, initial = {}, {}, {}
+    for name in DESIGN_PARAMETERS:
+        entry = design[name]
+        low, high = entry["lower"], entry["upper"]
+        if not low < high:
+            raise ProblemError(
+                f"design.{name} in {source}: lower bound {low:g} must be below upper bound {high:g} {UNITS[name]}"
+            )
+        guess = math.sqrt(low * high) if entry["initial"] is None else entry["initial"]
+        if not low <= guess <= high:
+            raise ProblemError(
+                f"design.{name}.initial in {source} must be within [{low:g}, {high:g}] {UNITS[name]}; got {guess:g}"
+            )
+        lower[name], upper[name], initial[name] = low, high, guess
+    eps = tuple(values["smoothing"]["eps"])
+    if not eps:
+        raise ProblemError(f"smoothing.eps in {source} must hold at least one width")
+    if any(b > a for a, b in zip(eps, eps[1:])):
+        raise ProblemError(f"smoothing.eps in {source} must not increase; got {list(eps)}")
+    validation = values["validation"]
+    return Problem(
+        passive_parameters=parameters,
+        constants=constants,
+        design=DesignSpace(lower, upper, initial, scaling=design["scaling"]),
+        roads=roads,
+        horizon=values["horizon"],
+        checks=checks,
+        mesh=values["mesh"],
+        eps_schedule=eps,
+        solver=values["solver"],
+        validation=validation,
+        source=source,
+        title=values["title"],
+    )
