@@ -382,8 +382,10 @@ def identify(
                 lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=width,
             )
             stats = warm.stats()
+        timings = {k[2:]: float(v) for k, v in stats.items() if k.startswith("t_wall_")}
         stages.append(
             {
+                "timing": timings,
                 "eps": width,
                 "status": stats.get("return_status", "unknown"),
                 "success": bool(stats.get("success", False)),

@@ -109,7 +109,7 @@ MESH_SECTION = Section(
     "Collocation mesh of every road.",
     (
         Field("scheme", "", "Collocation points.", kind=str, default="radau", choices=("radau", "legendre")),
-        Field("degree", "", "Collocation polynomial degree.", kind=int, default=3, minimum=1, maximum=9),
+        Field("degree", "", "Collocation polynomial degree.", kind=int, default=4, minimum=1, maximum=9),
         Field("intervals_per_second", "1/s", "Mesh intervals per second of horizon.", default=40.0, minimum=1.0, maximum=2000.0),
         Field("grading", "", "Geometric growth of intervals after each road jump (1: uniform).", default=1.0, minimum=1.0, maximum=10.0),
     ),
