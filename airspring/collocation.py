@@ -64,15 +64,25 @@ class CollocationScheme:
 
     def interpolation_matrix(self, tau: np.ndarray) -> np.ndarray:
         """``L_i(tau)`` for each basis polynomial ``i`` (rows) and point (columns)."""
-        tau = np.asarray(tau, dtype=float)
-        return np.vstack([P.polyval(tau, coefficients) for coefficients in self.basis])
+        return _lagrange_values(self.tau, np.asarray(tau, dtype=float))
+
+
+def _lagrange_values(points: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """``L_i(tau)`` in product form (no monomial coefficients: accurate at high degree)."""
+    tau = np.atleast_1d(tau)
+    values = np.ones((points.size, tau.size))
+    for i in range(points.size):
+        for j in range(points.size):
+            if j != i:
+                values[i] *= (tau - points[j]) / (points[i] - points[j])
+    return values
 
 
 def collocation_scheme(degree: int = 3, scheme: str = "radau") -> CollocationScheme:
     """Build the Radau IIA or Gauss-Legendre scheme of a given degree."""
     if scheme not in SCHEMES:
         raise ParameterError(f"collocation scheme must be one of {', '.join(SCHEMES)}; got {scheme!r}")
-    if not (isinstance(degree, int) and 1 <= degree <= 9):
+    if isinstance(degree, bool) or not (isinstance(degree, int) and 1 <= degree <= 9):
         raise ParameterError(f"collocation degree must be an integer within [1, 9]; got {degree!r}")
     tau = np.array([0.0, *ca.collocation_points(degree, scheme)])
     basis = []
@@ -84,11 +94,13 @@ def collocation_scheme(degree: int = 3, scheme: str = "radau") -> CollocationSch
         basis.append(coefficients)
     derivative = np.array([[P.polyval(tau[j], P.polyder(basis[i])) for j in range(1, degree + 1)] for i in range(degree + 1)])
     end = np.array([P.polyval(1.0, b) for b in basis])
-    gram = np.empty((degree + 1, degree + 1))
-    for i in range(degree + 1):
-        for j in range(degree + 1):
-            antiderivative = P.polyint(P.polymul(basis[i], basis[j]))
-            gram[i, j] = P.polyval(1.0, antiderivative) - P.polyval(0.0, antiderivative)
+    # Gram matrix by Gauss-Legendre quadrature with degree + 1 nodes, exact for the
+    # degree-2d products and free of the cancellation that integrating monomial
+    # coefficients suffers at high degree.
+    nodes, weights = np.polynomial.legendre.leggauss(degree + 1)
+    nodes, weights = (nodes + 1) / 2, weights / 2
+    values = _lagrange_values(tau, nodes)
+    gram = (values * weights) @ values.T
     return CollocationScheme(scheme, degree, tau, derivative, end, gram, tuple(basis))
 
 

@@ -123,7 +123,8 @@ class Problem:
     horizon : float
         Duration of every road, s.
     mesh : mapping
-        ``scheme``, ``degree``, ``intervals_per_second``, ``grading``.
+        ``scheme``, ``degree``, ``intervals_per_second``, ``coarse_intervals_per_second``
+        (a first solve on a coarser mesh; 0 for none), ``grading``.
     eps_schedule : tuple of float
         Smoothing widths (m/s), largest first; the last is the final one.
     solver : mapping
@@ -141,7 +142,13 @@ class Problem:
     horizon: float = 20.0
     checks: tuple[Any, ...] = ()
     mesh: Mapping[str, Any] = field(
-        default_factory=lambda: {"scheme": "radau", "degree": 3, "intervals_per_second": 40.0, "grading": 1.0}
+        default_factory=lambda: {
+            "scheme": "radau",
+            "degree": 4,
+            "intervals_per_second": 40.0,
+            "coarse_intervals_per_second": 20.0,
+            "grading": 1.0,
+        }
     )
     eps_schedule: tuple[float, ...] = (1e-2, 1e-3)
     solver: Mapping[str, Any] = field(default_factory=dict)

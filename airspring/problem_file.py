@@ -111,6 +111,14 @@ MESH_SECTION = Section(
         Field("scheme", "", "Collocation points.", kind=str, default="radau", choices=("radau", "legendre")),
         Field("degree", "", "Collocation polynomial degree.", kind=int, default=4, minimum=1, maximum=9),
         Field("intervals_per_second", "1/s", "Mesh intervals per second of horizon.", default=40.0, minimum=1.0, maximum=2000.0),
+        Field(
+            "coarse_intervals_per_second",
+            "1/s",
+            "First solve on this coarser mesh at the widest eps; its design starts the final mesh (0: off).",
+            default=20.0,
+            minimum=0.0,
+            maximum=2000.0,
+        ),
         Field("grading", "", "Geometric growth of intervals after each road jump (1: uniform).", default=1.0, minimum=1.0, maximum=10.0),
     ),
 )

@@ -226,6 +226,11 @@ class Road(ABC):
         """True when the road has jumps (an exact square or sawtooth)."""
         return False
 
+    @property
+    def integration_step_limit(self) -> float | None:
+        """Largest step an adaptive integrator may take on this road (None: no limit)."""
+        return None
+
     def displacement(self, t: Any, *, side: str = "right") -> np.ndarray:
         """Road displacement ``z(t)`` (m).
 
@@ -417,6 +422,16 @@ class _EdgedRoad(Road):
     phase: float
     offset: float
     rise_time: float | None
+
+    @property
+    def integration_step_limit(self) -> float | None:
+        """Largest step an adaptive integrator may take: a quarter of the rise time.
+
+        An integrator at loose steps can step over a narrow smoothed edge and
+        interpolate back as if it were not there; exact roads need no limit (the
+        integration is split at their jumps).
+        """
+        return float(self.rise_time) / 4 if self.rise_time else None
 
     @property
     def exact(self) -> bool:

@@ -30,7 +30,9 @@ from airspring.model import Model
 
 __all__ = ["Trajectory", "simulate", "DEFAULT_TOLERANCES"]
 
-DEFAULT_TOLERANCES = {"reltol": 1e-10, "abstol": 1e-12}
+#: CVODES options: tight tolerances, and room for the steps a 20 s road needs
+#: between two output times at them (the default 10000 is not enough).
+DEFAULT_TOLERANCES = {"reltol": 1e-10, "abstol": 1e-12, "max_num_steps": 1_000_000}
 
 
 @dataclass(frozen=True, eq=False)
@@ -38,7 +40,8 @@ class Trajectory:
     """Named trajectories of one simulation on a time grid.
 
     ``states`` and ``outputs`` map names to arrays of the grid's length; at a
-    grid time that is a road jump, the value is the one just after the jump.
+    grid time that is a road jump, the value is the one just after the jump,
+    except at the last time, where the horizon ends before it.
     ``trajectory["body_displacement"]`` looks a name up in outputs, then states.
     """
 
@@ -130,6 +133,9 @@ def simulate(
                 f"initial_state must have {model.n_states} entries ({', '.join(model.states)}); got {state.size}"
             )
     options = {**DEFAULT_TOLERANCES, **(tolerances or {})}
+    step_limit = getattr(road, "integration_step_limit", None)
+    if step_limit and "max_step_size" not in options:
+        options["max_step_size"] = step_limit
     t = ca.SX.sym("t")
     jump_times = {float(j.time): float(j.size) for j in road.jumps(grid[0], grid[-1])}
 
@@ -162,6 +168,10 @@ def simulate(
                 samples[:, index] = state
     road_z = np.asarray(road.displacement(grid), dtype=float)
     road_v = np.asarray(road.rate(grid), dtype=float)
+    # The horizon ends on the left limit: a jump exactly at the last time is not
+    # applied to the state, so the road is taken before it there too.
+    road_z[-1] = float(road.displacement(grid[-1], side="left"))
+    road_v[-1] = float(road.rate(grid[-1], side="left"))
     output_function = model.output_function_eps
     evaluated = output_function(samples, np.vstack([road_z, road_v]), np.tile(p.reshape(-1, 1), grid.size), width)
     if not isinstance(evaluated, (list, tuple)):
