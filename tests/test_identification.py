@@ -1,0 +1,128 @@
+"""The identification recovers known designs and reports honestly when it cannot.
+
+Targets come from an independent source: the air car with a known design
+integrated by CVODES on the exact roads (not by the collocation being tested),
+sampled every 2 ms, with and without added noise.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from airspring.air_spring import RESPONSE_COEFFICIENTS, build_air_quarter_car, coefficients
+from airspring.identification import identify
+from airspring.problem import MeasuredTarget, RoadCase
+from airspring.problem_file import load_problem
+from airspring.roads import Sawtooth, Sine, Square
+from airspring.simulate import simulate
+from airspring.validation import validate_result
+
+HORIZON = 3.0
+#: A design well inside the Table 1 box (none of its coordinates near a bound).
+TRUTH = {
+    "initial_pressure": 4e5,
+    "bag_diameter": 0.16,
+    "bag_height": 0.4,
+    "reservoir_volume": 0.04,
+    "pipe_length": 2.5,
+    "pipe_diameter": 0.012,
+}
+
+
+@pytest.fixture(scope="module")
+def article():
+    return load_problem(None)
+
+
+def synthetic_cases(problem, *, noise: float = 0.0, seed: int = 7) -> tuple[RoadCase, ...]:
+    model = build_air_quarter_car(problem.constants)
+    rng = np.random.default_rng(seed)
+    times = np.linspace(0.0, HORIZON, int(HORIZON * 500) + 1)
+    cases = []
+    for road in (Sine(), Square(), Sawtooth()):
+        trajectory = simulate(model, {**TRUTH, **problem.vehicle_parameters}, road, times=times)
+        measured = trajectory["body_displacement"] + noise * rng.standard_normal(times.size)
+        cases.append(RoadCase(road.name, road, 1.0, MeasuredTarget(times, measured, source=f"synthetic {road.name}")))
+    return tuple(cases)
+
+
+def short(problem, cases, **mesh):
+    return problem.with_options(roads=cases, horizon=HORIZON, checks=(), mesh={**problem.mesh, **mesh})
+
+
+def test_synthetic_truth_is_recovered(article):
+    problem = short(article, synthetic_cases(article), intervals_per_second=80.0, coarse_intervals_per_second=40.0)
+    result = identify(problem)
+    assert result.success, result.message
+    truth = coefficients(TRUTH, article.constants)
+    # The fit is limited by the mesh (Radau 4 at 80 intervals/s against CVODES at
+    # 1e-10): measured NRMSE 8e-5 (sine) to 3.7e-4 (sawtooth), coefficients within
+    # 8.5e-4 relative. The design itself is not identifiable (a two-parameter family
+    # gives the same coefficients), so it is not compared.
+    for fit in result.roads:
+        assert fit.nrmse < 1e-3, (fit.name, fit.nrmse)
+    for name in RESPONSE_COEFFICIENTS:
+        assert_allclose(result.coefficients[name], truth[name], rtol=2e-3, err_msg=name)
+
+
+def test_noisy_measured_csv_is_fitted_to_the_noise_level(article, tmp_path):
+    noise = 1e-3  # m, seeded Gaussian
+    cases = synthetic_cases(article, noise=noise)
+    lines = [
+        "[[roads]]\nkind = \"{kind}\"\namplitude = 0.1\nfrequency = 1.0\ntarget_file = \"{kind}.csv\"\n".format(kind=case.name)
+        for case in cases
+    ]
+    for case in cases:
+        rows = "\n".join(f"{t:.6f},{z:.9f}" for t, z in zip(case.target.time, case.target.body_displacement))
+        (tmp_path / f"{case.name}.csv").write_text("time,body_displacement\n" + rows + "\n")
+    (tmp_path / "measured.toml").write_text(
+        f"horizon = {HORIZON}\n[mesh]\nintervals_per_second = 60.0\ncoarse_intervals_per_second = 30.0\n" + "\n".join(lines)
+    )
+    problem = load_problem(tmp_path / "measured.toml")
+    assert all(case.target is not None for case in problem.roads)
+    result = identify(problem)
+    assert result.success, result.message
+    # A consistent fit leaves the noise: RMS residual equals the noise's standard
+    # deviation to within its sampling spread (1500 samples: ~2 %) plus the mesh
+    # error (a few 1e-5 m), so 0.9 to 1.1 mm is a real check (measured 0.983,
+    # 1.007 and 0.986 mm).
+    for fit in result.roads:
+        assert 0.9 * noise < fit.rms_error < 1.1 * noise, (fit.name, fit.rms_error)
+    truth = coefficients(TRUTH, article.constants)
+    # Measured (seed 7): M within 0.5 % (the least excited coefficient), the others
+    # within 0.2 %; 1.5 % leaves room for platform round-off in a noisy fit.
+    for name in RESPONSE_COEFFICIENTS:
+        assert_allclose(result.coefficients[name], truth[name], rtol=0.015, err_msg=name)
+
+
+def test_article_case_on_a_short_horizon_validates(article):
+    problem = article.with_options(horizon=4.0)
+    result = identify(problem)
+    assert result.success, result.message
+    # The march starts Ipopt on a point satisfying the collocation equations.
+    assert max(result.diagnostics["initial_infeasibility"]) < 1e-9
+    checks = {c.name: c for c in validate_result(result)}
+    for fit in result.roads:
+        check = checks[fit.name]
+        assert check.max_collocation_gap < 5e-4, (fit.name, check.max_collocation_gap)
+        assert abs(check.nrmse - fit.nrmse) <= 0.02 * fit.nrmse, (fit.name, check.nrmse, fit.nrmse)
+        # The stand-ins at the final eps change the exact response by far less
+        # than the mesh does.
+        assert check.smoothing_effect < 1e-5
+    assert "random" in checks and not checks["random"].fitted
+    for name, side in result.at_bounds.items():
+        theta = problem.design.to_unit(result.design)[list(result.design).index(name)]
+        assert math.isclose(theta, 0.0 if side == "lower" else 1.0, abs_tol=1e-6)
+
+
+def test_a_solve_cut_short_is_not_a_success(article):
+    problem = article.with_options(horizon=2.0, solver={**article.solver, "max_iter": 2})
+    result = identify(problem)
+    assert not result.success
+    assert result.status == "Maximum_Iterations_Exceeded"
+    assert "did not converge" in result.message
+    assert len(result.stages) == 1  # continuation stops at the first failed stage
