@@ -28,15 +28,49 @@ _SUBMODULES = (
     "model",
     "quarter_car",
     "air_spring",
+    "linear",
     "simulate",
+    "collocation",
+    "problem",
+    "problem_file",
+    "transcription",
+    "identification",
+    "validation",
+    "report",
+    "plots",
 )
+
+#: The everyday API, importable from the top level: ``from airspring import identify``.
+_SHORTCUTS = {
+    "load_problem": "problem_file",
+    "identify": "identification",
+    "validate_result": "validation",
+    "simulate": "simulate",
+    "build_passive_quarter_car": "quarter_car",
+    "build_air_quarter_car": "air_spring",
+    "coefficients": "air_spring",
+    "coefficient_function": "air_spring",
+    "load_vehicle": "params",
+    "quarter_car_parameters": "params",
+    "load_air_spring_constants": "params",
+    "Sine": "roads",
+    "Square": "roads",
+    "Sawtooth": "roads",
+    "ISO8608Road": "roads",
+    "CsvRoad": "roads",
+    "AirspringError": "errors",
+}
+
+__all__ = [*_SHORTCUTS, "__version__"]
 
 
 def __getattr__(name: str) -> Any:
     if name in _SUBMODULES:
         return importlib.import_module(f"airspring.{name}")
+    if name in _SHORTCUTS:
+        return getattr(importlib.import_module(f"airspring.{_SHORTCUTS[name]}"), name)
     raise AttributeError(f"module 'airspring' has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:
-    return sorted([*globals(), *_SUBMODULES])
+    return sorted([*globals(), *_SUBMODULES, *_SHORTCUTS])

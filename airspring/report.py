@@ -42,7 +42,7 @@ NRMSE_AGREEMENT = 0.02
 FOUR_COEFFICIENTS_NOTE = (
     "The response depends on the six design parameters only through the four coefficients "
     "(C_z1, C_z2, M, b_z): every design with the same four fits exactly as well "
-    "(a two-parameter family; model.md section 2), so this design is one of many."
+    "(a two-parameter family; docs/model.md, section 2), so this design is one of many."
 )
 
 
