@@ -48,6 +48,8 @@ __all__ = [
     "coefficient_function",
     "coefficients",
     "build_air_quarter_car",
+    "static_load_residual",
+    "GRAVITY",
 ]
 
 DESIGN_PARAMETERS = (
@@ -165,6 +167,20 @@ def coefficient_expressions(design: Mapping[str, Any], constants: Mapping[str, A
         "A_s": pipe_area,
         "b_s": pipe_damping,
     }
+
+
+#: Standard gravity (m/s^2), for the static-load condition.
+GRAVITY = 9.80665
+
+
+def static_load_residual(design: Mapping[str, Any], constants: Mapping[str, Any], sprung_mass: float) -> Any:
+    """``(p_i - p_atm) A_e / (m_s g) - 1``: zero when the bag carries the body (model.md section 2).
+
+    Works on numbers and CasADi symbols; relative, so 1e-9 means 1e-9 of the load.
+    """
+    bag_area = math.pi * design["bag_diameter"] ** 2 / 4
+    gauge = design["initial_pressure"] - constants["atmospheric_pressure"]
+    return gauge * bag_area / (sprung_mass * GRAVITY) - 1
 
 
 def _resolve_constants(constants: Mapping[str, float] | None) -> dict[str, float]:

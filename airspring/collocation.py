@@ -159,8 +159,10 @@ def make_mesh(
     starts, lengths, jump_before, phases, pieces = [], [], [], [], []
     for phase, (t_a, t_b, piece) in enumerate(road.pieces(t_start, t_end)):
         count = max(1, int(round((t_b - t_a) * intervals_per_second)))
-        graded = grading != 1.0 and t_a in jumps
-        weights = grading ** np.arange(count) if graded else np.ones(count)
+        weights = np.ones(count)
+        if grading != 1.0 and t_a in jumps:
+            weights = _graded_weights(t_b - t_a, 1.0 / intervals_per_second, grading)
+            count = weights.size
         edges = t_a + (t_b - t_a) * np.concatenate([[0.0], np.cumsum(weights) / weights.sum()])
         edges[-1] = t_b
         for k in range(count):
@@ -178,6 +180,16 @@ def make_mesh(
         scheme=collocation,
         horizon=(t_start, t_end),
     )
+
+
+def _graded_weights(length: float, longest: float, grading: float) -> np.ndarray:
+    """Relative interval lengths: geometric from ``longest / 8`` up to ``longest``, then uniform."""
+    lengths = [longest / 8]
+    while lengths[-1] * grading < longest and sum(lengths) < length:
+        lengths.append(lengths[-1] * grading)
+    while sum(lengths) < length:
+        lengths.append(longest)
+    return np.array(lengths)  # the caller rescales to the piece, which only shortens them
 
 
 def road_inputs(road, mesh: Mesh) -> np.ndarray:
@@ -259,6 +271,25 @@ class CollocationTrajectory:
         return np.sum(self.values(name)[k, :].T * basis, axis=0)
 
 
+def _solve_interval(solver, check, state: np.ndarray, degree: int, arguments: np.ndarray, n_x: int):
+    """Newton on one interval from the constant guess; if that fails, a homotopy in
+    the step: the same equations with ``h`` scaled from 1/8 up to 1, each Newton
+    solve started from the last (at ``h -> 0`` the solution is the constant state)."""
+    guess = np.tile(state, degree)
+    solution = np.array(solver(guess, arguments)).ravel()
+    remaining = float(check(solution, arguments))
+    if np.isfinite(remaining) and remaining <= 1e-6 * max(1.0, float(np.max(np.abs(solution)))):
+        return solution, remaining
+    step_index = n_x  # arguments = [x0 (n_x), h, u, p]
+    full_step = arguments[step_index]
+    solution = guess
+    for fraction in (0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 1.0):
+        scaled = arguments.copy()
+        scaled[step_index] = fraction * full_step
+        solution = np.array(solver(solution, scaled)).ravel()
+    return solution, float(check(solution, arguments))
+
+
 def march(
     model: Model,
     mesh: Mesh,
@@ -300,9 +331,7 @@ def march(
         if k > 0 and mesh.jump_before[k] != 0.0:
             state = np.array(jump(state, mesh.jump_before[k], parameters)).ravel()
         arguments = np.concatenate([state, [mesh.length[k]], inputs[:, k * degree : (k + 1) * degree].T.ravel(), parameters])
-        guess = np.tile(state, degree)
-        solution = np.array(solver(guess, arguments)).ravel()
-        remaining = float(check(solution, arguments))
+        solution, remaining = _solve_interval(solver, check, state, degree, arguments, n_x)
         if not np.isfinite(remaining) or remaining > 1e-6 * max(1.0, float(np.max(np.abs(solution)))):
             raise SolveError(
                 f"collocation march of {model.name} failed in interval {k} "

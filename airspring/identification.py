@@ -18,13 +18,13 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from airspring.air_spring import DESIGN_PARAMETERS, build_air_quarter_car, coefficients
+from airspring.air_spring import DESIGN_PARAMETERS, build_air_quarter_car, coefficients, static_load_residual
 from airspring.collocation import CollocationTrajectory, Mesh
 from airspring.problem import Problem
 from airspring.quarter_car import build_passive_quarter_car
@@ -45,6 +45,9 @@ DEFAULT_IPOPT_OPTIONS: dict[str, Any] = {
     "mumps_pivot_order": 2,
     "nlp_scaling_method": "none",
     "mu_strategy": "adaptive",
+    # Keep the design inside its box exactly (Ipopt relaxes bounds by 1e-8 by
+    # default), so that a parameter reported at a bound is at it, not past it.
+    "bound_relax_factor": 0.0,
 }
 
 _WARM_START_OPTIONS: dict[str, Any] = {
@@ -163,6 +166,7 @@ def _stage_record(label: str, width: float, ips: float, stats: dict[str, Any], s
         "objective": float(solution["f"]),
         "seconds": seconds,
         "function_seconds": {k[7:]: float(v) for k, v in stats.items() if k.startswith("t_wall_nlp")},
+        "function_calls": {k[7:]: int(v) for k, v in stats.items() if k.startswith("n_call_nlp")},
     }
 
 
@@ -177,7 +181,10 @@ def identify(
     Parameters
     ----------
     problem : Problem
-        Roads, targets, bounds, mesh and solver options.
+        Roads, targets, bounds, mesh and solver options. With
+        ``problem.static_load`` the free case is solved first, then the
+        static-load case from the free design moved onto the condition, and
+        ``diagnostics["static_load"]`` compares the two.
     initial_design : mapping, optional
         Overrides the problem's initial guess (used by multistart).
     printer : callable, optional
@@ -189,9 +196,42 @@ def identify(
         ``success`` is Ipopt's own verdict on the last stage; a result whose
         ``success`` is False is not an optimum and is marked as such everywhere.
     """
+    guess = dict(problem.design.initial if initial_design is None else initial_design)
+    if not problem.static_load:
+        return _identify_once(problem, guess, printer, "")
+    free = _identify_once(problem.with_options(static_load=False), guess, printer, "free ")
+    start = problem.static_load_start(free.design if free.success else guess)
+    loaded = _identify_once(problem, start, printer, "static-load ")
+    residual = static_load_residual(loaded.design, problem.constants, float(problem.passive_parameters["sprung_mass"]))
+    comparison = {
+        "free_success": free.success,
+        "free_status": free.status,
+        "free_objective": free.objective,
+        "free_design": free.design,
+        "free_coefficients": free.coefficients,
+        "free_nrmse": {fit.name: fit.nrmse for fit in free.roads},
+        "objective": loaded.objective,
+        "nrmse": {fit.name: fit.nrmse for fit in loaded.roads},
+        "objective_increase": loaded.objective / free.objective - 1 if free.objective > 0 else math.inf,
+        "condition_residual": float(residual),
+    }
+    return replace(
+        loaded,
+        nit=free.nit + loaded.nit,
+        message=f"{loaded.message} (static load; the free case: {free.message})",
+        stages=free.stages + loaded.stages,
+        history=free.history + loaded.history,
+        timing={key: free.timing[key] + loaded.timing[key] for key in loaded.timing},
+        diagnostics={**loaded.diagnostics, "static_load": comparison},
+    )
+
+
+def _identify_once(
+    problem: Problem, guess: dict[str, float], printer: Callable[[str], None] | None, prefix: str
+) -> IdentificationResult:
+    """The continuation of the module notes from one starting design."""
     build_seconds = solve_seconds = 0.0
     clock = time.perf_counter()
-    guess = dict(problem.design.initial if initial_design is None else initial_design)
     passive_model = build_passive_quarter_car(smoothing="exact")
     air_model = build_air_quarter_car(problem.constants, smoothing="smooth", parametrisation="coefficients")
     eps_schedule = tuple(float(e) for e in problem.eps_schedule)
@@ -229,7 +269,7 @@ def identify(
         build_seconds += time.perf_counter() - clock
         bounds = {"lbx": transcription.lbx, "ubx": transcription.ubx, "lbg": transcription.lbg, "ubg": transcription.ubg}
         for index, width in enumerate(widths):
-            label = f"{'coarse' if level < len(levels) - 1 else 'final'} {ips:g}/s eps={width:.0e}"
+            label = f"{prefix}{'coarse' if level < len(levels) - 1 else 'final'} {ips:g}/s eps={width:.0e}"
             progress.stage = label
             clock = time.perf_counter()
             if index == 0:

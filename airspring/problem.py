@@ -133,6 +133,16 @@ class Problem:
         ``reltol``, ``abstol``, ``sample_step`` of the integrator check.
     source : str
         The file it came from, for messages.
+    title : str
+        One line saying what the problem is.
+    multistart : mapping
+        Exploration settings of :func:`airspring.multistart.multistart`: the
+        ``horizon`` (the first seconds of every road), mesh
+        (``intervals_per_second``) and ``max_iter`` of each start, and how many of
+        the best distinct optima to ``refine`` on the final mesh.
+    static_load : bool
+        Enforce ``(p_i - p_atm) A_e = m_s g`` (the bag carries the body); the
+        identification then also solves the free case and reports the difference.
     """
 
     passive_parameters: Mapping[str, float]
@@ -157,10 +167,14 @@ class Problem:
     )
     source: str = "<problem>"
     title: str = ""
+    static_load: bool = False
+    multistart: Mapping[str, Any] = field(
+        default_factory=lambda: {"horizon": 5.0, "intervals_per_second": 20.0, "max_iter": 100, "refine": 3}
+    )
 
     def __post_init__(self) -> None:
         if not self.roads:
-            raise ProblemError(f"{self.source}: at least one road is needed")
+            raise ProblemError(f"[[roads]] in {self.source}: at least one road is needed")
         names = [case.name for case in self.roads]
         if len(set(names)) != len(names):
             raise ProblemError(f"{self.source}: road names must be unique; got {', '.join(names)}")
@@ -173,6 +187,27 @@ class Problem:
     def vehicle_parameters(self) -> dict[str, float]:
         """The air car's share of the passive parameters (sprung mass, wheel, tyre)."""
         return {n: float(self.passive_parameters[n]) for n in VEHICLE_PARAMETERS}
+
+    def static_load_start(self, design: Mapping[str, float]) -> dict[str, float]:
+        """A design near ``design`` that carries the body: the pressure set from the bag
+        area, or, where that pressure leaves the box, the bag diameter set from the
+        pressure bound."""
+        from airspring.air_spring import GRAVITY
+
+        load = float(self.passive_parameters["sprung_mass"]) * GRAVITY
+        atmosphere = float(self.constants["atmospheric_pressure"])
+        lower, upper = self.design.lower, self.design.upper
+        result = dict(design)
+        area = math.pi * design["bag_diameter"] ** 2 / 4
+        pressure = atmosphere + load / area
+        if lower["initial_pressure"] <= pressure <= upper["initial_pressure"]:
+            result["initial_pressure"] = pressure
+            return result
+        pressure = min(max(pressure, lower["initial_pressure"]), upper["initial_pressure"])
+        diameter = math.sqrt(4 * load / (math.pi * (pressure - atmosphere))) if pressure > atmosphere else upper["bag_diameter"]
+        result["initial_pressure"] = pressure
+        result["bag_diameter"] = min(max(diameter, lower["bag_diameter"]), upper["bag_diameter"])
+        return result
 
     def with_options(self, **changes: Any) -> Problem:
         """A copy with some fields replaced (e.g. a shorter horizon for a test)."""

@@ -86,7 +86,18 @@ PASSIVE_SECTION = Section(
         Section(
             "overrides",
             "Replace quarter-car parameters after derivation (keys of the passive model).",
-            tuple(Field(n, UNITS[n], f"Override of {n}.", default=None, minimum=0.0, maximum=1e9) for n in PASSIVE_NAMES),
+            tuple(
+                Field(
+                    n,
+                    UNITS[n],
+                    f"Override of {n}.",
+                    default=None,
+                    minimum=0.0,
+                    exclusive_minimum=n.endswith(("mass", "stiffness")),
+                    maximum=1e9,
+                )
+                for n in PASSIVE_NAMES
+            ),
         ),
     ),
 )
@@ -100,7 +111,16 @@ AIR_SPRING_SECTION = Section(
 DESIGN_SECTION = Section(
     "design",
     "The six design parameters: bounds, initial guess, and how the NLP scales them.",
-    (Field("scaling", "", "Map of the box onto [0, 1] in the NLP.", kind=str, default="log", choices=SCALINGS),),
+    (
+        Field("scaling", "", "Map of the box onto [0, 1] in the NLP.", kind=str, default="log", choices=SCALINGS),
+        Field(
+            "static_load",
+            "",
+            "Enforce (p_i - p_atm) A_e = m_s g (the bag carries the body); the free case is solved too and compared.",
+            kind=bool,
+            default=False,
+        ),
+    ),
     tuple(_design_parameter_section(n) for n in DESIGN_PARAMETERS),
 )
 
@@ -157,6 +177,17 @@ VALIDATION_SECTION = Section(
     ),
 )
 
+MULTISTART_SECTION = Section(
+    "multistart",
+    "Multistart (python -m airspring.identify --starts N): how each start explores, how many optima are refined.",
+    (
+        Field("horizon", "s", "Each exploring start fits the first seconds of every road (0: the whole horizon).", default=5.0, minimum=0.0, maximum=3600.0),
+        Field("intervals_per_second", "1/s", "Mesh of each exploring start (coarser than the final mesh: cheap).", default=20.0, minimum=1.0, maximum=2000.0),
+        Field("max_iter", "", "Ipopt iterations allowed to each exploring start.", kind=int, default=100, minimum=1, maximum=100000),
+        Field("refine", "", "How many of the best distinct optima are refined on the final mesh.", kind=int, default=3, minimum=1, maximum=100),
+    ),
+)
+
 PROBLEM_SECTION = Section(
     "problem",
     "An identification problem (problems/*.toml).",
@@ -164,7 +195,16 @@ PROBLEM_SECTION = Section(
         Field("title", "", "One line saying what the problem is.", kind=str, default=""),
         Field("horizon", "s", "Duration of every road.", default=20.0, minimum=0.0, maximum=3600.0, exclusive_minimum=True),
     ),
-    (PASSIVE_SECTION, AIR_SPRING_SECTION, DESIGN_SECTION, MESH_SECTION, SMOOTHING_SECTION, SOLVER_SECTION, VALIDATION_SECTION),
+    (
+        PASSIVE_SECTION,
+        AIR_SPRING_SECTION,
+        DESIGN_SECTION,
+        MESH_SECTION,
+        SMOOTHING_SECTION,
+        SOLVER_SECTION,
+        VALIDATION_SECTION,
+        MULTISTART_SECTION,
+    ),
 )
 
 #: Keys of a ``[[roads]]`` entry besides those of its road kind (see ``airspring.roads``).
@@ -263,10 +303,10 @@ def _resolve(value: str, kind: str, base: Path) -> Path:
     return data_path(kind, value)
 
 
-def _read_target(path: Path, time_column: str, value_column: str, source: str) -> MeasuredTarget:
+def _read_target(path: Path, time_column: str, value_column: str, source: str, where: str) -> MeasuredTarget:
     shown = display_path(path)
     if not path.is_file():
-        raise ProblemError(f"target_file {shown} named in {source} does not exist")
+        raise ProblemError(f"{where}.target_file in {source}: {shown} does not exist")
     times, values = [], []
     with path.open(newline="") as handle:
         rows = [(number, row) for number, row in enumerate(csv.reader(handle), start=1)]
@@ -317,7 +357,7 @@ def _road_cases(entries: Any, key: str, base: Path, source: str, *, fitted: bool
             continue
         target = None
         if case["target_file"] is not None:
-            target = _read_target(base / case["target_file"], case["target_time_column"], case["target_column"], source)
+            target = _read_target(base / case["target_file"], case["target_time_column"], case["target_column"], source, where)
         result.append(RoadCase(name=road.name, road=road, weight=case["weight"], target=target))
     return tuple(result)
 
@@ -335,16 +375,30 @@ def load_problem(path: str | Path | None = None) -> Problem:
     values = validate(raw, PROBLEM_SECTION, source=source, error=ProblemError)
     if roads_raw is None:
         raise ProblemError(f"missing [[roads]] in {source}: at least one road must be fitted")
+    if isinstance(roads_raw, list) and not roads_raw:
+        raise ProblemError(f"[[roads]] in {source} is empty: at least one road must be fitted")
     roads = _road_cases(roads_raw, "roads", base, source, fitted=True)
+    for index, case in enumerate(roads):
+        if case.target is not None:
+            inside = int(np.count_nonzero((case.target.time >= 0.0) & (case.target.time <= values["horizon"])))
+            if inside < 2:
+                raise ProblemError(
+                    f"roads[{index}].target_file {case.target.source} in {source}: needs at least two samples "
+                    f"within the horizon [0, {values['horizon']:g}] s; got {inside}"
+                )
     checks = _road_cases(checks_raw, "checks", base, source, fitted=False)
 
     passive = values["passive"]
     try:
         vehicle = load_vehicle(_resolve(passive["vehicle"], "models", base))
         parameters = quarter_car_parameters(vehicle, corner=passive["corner"], mass_share=passive["mass_share"])
+    except AirspringError as error:
+        raise ProblemError(f"passive.vehicle = {passive['vehicle']!r} in {source}: {error}") from error
+    try:
         constants = load_air_spring_constants(_resolve(values["air_spring"]["constants"], "models", base))
     except AirspringError as error:
-        raise ProblemError(f"{source}: {error}") from error
+        constants_name = values["air_spring"]["constants"]
+        raise ProblemError(f"air_spring.constants = {constants_name!r} in {source}: {error}") from error
     for name, value in values["passive"]["overrides"].items():
         if value is not None:
             parameters[name] = value
@@ -383,6 +437,8 @@ def load_problem(path: str | Path | None = None) -> Problem:
         validation=validation,
         source=source,
         title=values["title"],
+        static_load=design["static_load"],
+        multistart=values["multistart"],
     )
 
 

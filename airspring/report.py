@@ -50,6 +50,9 @@ def write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and an atomic rename."""
     path = Path(path)
     handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.fchmod(handle, 0o666 & ~umask)  # mkstemp makes 0600; a result is for everyone to read
     try:
         with os.fdopen(handle, "w", newline="") as stream:
             stream.write(text)
@@ -177,7 +180,8 @@ def write_road_csv(path: Path, result: IdentificationResult, check: RoadValidati
     if not converged:
         buffer.write(f"# NOT CONVERGED: {result.message}\n")
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["time", "road_displacement", "passive_body_displacement", "air_body_displacement", "air_body_displacement_collocation", "error"])
+    target = "passive_body_displacement" if fit is None or fit.target is not None else "measured_body_displacement"
+    writer.writerow(["time", "road_displacement", target, "air_body_displacement", "air_body_displacement_collocation", "error"])
     for row in zip(time, road, check.target, air, collocation, check.target - air):
         writer.writerow([f"{value:.9g}" for value in row])
     write_atomic(Path(path), buffer.getvalue())

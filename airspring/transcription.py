@@ -22,7 +22,14 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from airspring.air_spring import DESIGN_PARAMETERS, RESPONSE_COEFFICIENTS, VEHICLE_PARAMETERS, coefficient_expressions, coefficients
+from airspring.air_spring import (
+    DESIGN_PARAMETERS,
+    RESPONSE_COEFFICIENTS,
+    VEHICLE_PARAMETERS,
+    coefficient_expressions,
+    coefficients,
+    static_load_residual,
+)
 from airspring.collocation import CollocationTrajectory, Mesh, interval_function, make_mesh, march, road_inputs
 from airspring.model import Model
 from airspring.problem import Problem, RoadCase
@@ -199,6 +206,12 @@ class Transcription:
             self.blocks.append((offset, n))
             offset += n_x * n * (degree + 1) + carried.numel()
 
+        if problem.static_load:
+            constraints.append(
+                static_load_residual(
+                    problem.design.from_unit(theta), problem.constants, float(problem.passive_parameters["sprung_mass"])
+                )
+            )
         x = ca.vertcat(*variables)
         g = ca.vertcat(*constraints)
         weights = [case.weight for case in problem.roads]
@@ -220,7 +233,9 @@ class Transcription:
 
     def design_of(self, x: np.ndarray) -> tuple[np.ndarray, dict[str, float]]:
         """Scaled and physical design from a solution vector."""
-        theta = np.asarray(x).ravel()[: self.n_theta]
+        # Ipopt relaxes bounds by ~1e-8 (bound_relax_factor): clip, so that a design
+        # reported at a bound is inside the box, as its caller expects.
+        theta = np.clip(np.asarray(x).ravel()[: self.n_theta], 0.0, 1.0)
         return theta, {n: float(v) for n, v in self.problem.design.from_unit(theta).items()}
 
     def air_trajectories(self, x: np.ndarray) -> list[CollocationTrajectory]:

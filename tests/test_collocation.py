@@ -192,16 +192,20 @@ def test_mesh_interval_counts_and_grading():
     assert np.count_nonzero(sawtooth.jump_before) == 20
     # A piece shorter than one interval still gets one: 40 pieces of 0.5 s at 0.5 per second
     assert make_mesh(Square(), 20.0, intervals_per_second=0.5).n_intervals == 40
-    # Grading 1.2: geometric growth inside every piece that follows a jump, uniform in the first
+    # Grading 1.2: after every jump the intervals start at an eighth of the uniform
+    # 0.05 s and grow by 1.2 until they reach it; the first piece (no jump) is uniform.
     graded = make_mesh(Square(), 2.0, intervals_per_second=20.0, grading=1.2)
     first = graded.length[graded.phase == 0]
     assert_allclose(first, 0.05, rtol=1e-12)
     for phase in (1, 2, 3):
         lengths = graded.length[graded.phase == phase]
-        assert_allclose(lengths[1:] / lengths[:-1], 1.2, rtol=1e-12)
+        ratios = lengths[1:] / lengths[:-1]
+        growing = int(np.argmax(~np.isclose(ratios, 1.2, rtol=1e-12))) if not np.all(np.isclose(ratios, 1.2)) else ratios.size
+        assert growing >= 5  # a geometric run, then at most one partial step and uniform intervals
+        assert np.all((ratios[growing:] > 1 - 1e-12) & (ratios[growing:] < 1.2))
+        assert np.all(lengths <= 0.05 * (1 + 1e-12))
         assert_allclose(lengths.sum(), 0.5, rtol=1e-14)
-        # sum of the geometric series 1.2^k, k < 10, over 0.5 s
-        assert_allclose(lengths[0], 0.5 * 0.2 / (1.2**10 - 1), rtol=1e-12)
+        assert lengths[0] < 0.05 / 8 * (1 + 1e-12)
 
 
 def test_make_mesh_errors():

@@ -1,0 +1,565 @@
+"""The family of equivalent designs: same coefficients, same response, different hardware.
+
+The body response depends on the six design parameters only through
+``c = (C_z1, C_z2, M, b_z)`` (model.md section 2; :mod:`airspring.identifiability`
+measures it), so an identified ``c`` is met by a two-parameter family of designs.
+:func:`equivalent_designs` picks the member of that family inside the problem's
+box that is best by a stated engineering criterion, by a small NLP (Ipopt via
+``casadi.nlpsol``)::
+
+    minimise    objective(design(theta))
+    over        theta in [0, 1]^6                (the problem's scaled box)
+    subject to  log c(design(theta)) = log c_target      (4 equations)
+                [(p_i - p_atm) A_e / (m_s g) = 1]        (static_load only)
+                [theta_i = to_unit(value)]               (hold only: a fixed variable)
+
+Criteria (:data:`CRITERIA`):
+
+``smallest_air_volume``
+    least total air volume ``V_b + V_r``; ties broken by the shortest pipe.
+``shortest_pipe``
+    least pipe length ``l_s``; ties broken by the smallest air volume.
+``hold``
+    one or two design parameters held at given values (``value=("bag_diameter",
+    0.15)`` or a mapping); the remaining family is picked by ``secondary``
+    (default: smallest air volume, then shortest pipe).
+``static_load``
+    the air spring carries the sprung mass at its working pressure,
+    ``(p_i - p_atm) A_e = m_s g`` with ``m_s`` the problem's ``sprung_mass`` and
+    ``g = 9.80665 m/s^2`` (model.md section 2); of the one-parameter family left,
+    the one picked by ``secondary`` (default: smallest air volume, then shortest pipe).
+
+Ties are real, not hypothetical: with the coefficients fixed, ``V_r / V_b`` is
+fixed, so the air volume is constant along the whole edge ``V_r = lower bound``,
+and the pipe length along ``l_s = lower bound``. The objectives are therefore
+lexicographic: the first is minimised (from several starts), then the second
+subject to the first staying within ``1e-9`` relative of its optimum.
+
+A request that no design in the box can meet (a held value for which no design
+has the coefficients, say) comes back with ``success = False``, Ipopt's status
+and a message, and ``design = None``: never as if it were valid. Every returned
+design is re-checked outside the NLP: its coefficients against the target
+(``coefficient_mismatch``), the static-load condition where asked, and the box.
+
+:func:`response_check` re-simulates the fitted roads (CVODES, exact model) with an
+equivalent design and with the identified one, to show the responses are the same.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from airspring.air_spring import DESIGN_PARAMETERS, RESPONSE_COEFFICIENTS, UNITS, build_air_quarter_car, coefficient_expressions, coefficients
+from airspring.errors import ProblemError
+from airspring.problem import Problem
+
+__all__ = [
+    "CRITERIA",
+    "SECONDARY_CRITERIA",
+    "STANDARD_GRAVITY",
+    "EquivalentDesign",
+    "equivalent_designs",
+    "parse_request",
+    "response_check",
+    "static_load_mismatch",
+]
+
+CRITERIA = ("smallest_air_volume", "shortest_pipe", "hold", "static_load")
+SECONDARY_CRITERIA = ("smallest_air_volume", "shortest_pipe")
+#: m/s^2 (standard gravity).
+STANDARD_GRAVITY = 9.80665
+_OBJECTIVE_UNITS = {"smallest_air_volume": "m^3", "shortest_pipe": "m"}
+_OBJECTIVE_QUANTITY = {"smallest_air_volume": "air volume V_b + V_r", "shortest_pipe": "pipe length l_s"}
+_SUCCESS_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: Lexicographic tie tolerance: the second objective may not worsen the first by more (relative).
+TIE_TOLERANCE = 1e-9
+
+IPOPT_OPTIONS: dict[str, Any] = {
+    "tol": 1e-12,
+    "acceptable_tol": 1e-9,
+    "constr_viol_tol": 1e-13,
+    "max_iter": 300,
+    "bound_relax_factor": 0.0,  # iterates, and the answer, stay inside the box
+    "mu_strategy": "adaptive",
+    "print_level": 0,
+    "sb": "yes",
+}
+
+
+@dataclass(frozen=True, eq=False)
+class EquivalentDesign:
+    """A design with the target's coefficients, best by a criterion (:func:`equivalent_designs`).
+
+    Attributes
+    ----------
+    success, status, message :
+        ``success`` only if Ipopt converged *and* the design passed the checks
+        below; ``status`` is Ipopt's (of the best attempt, or of the closest one
+        when every start failed).
+    criterion : str
+        One of :data:`CRITERIA`; ``held`` the held values (hold only).
+    objectives : tuple of str
+        The lexicographic order used, e.g. ``("smallest_air_volume", "shortest_pipe")``.
+    design : dict or None
+        The design (SI), None when not successful (see ``closest``).
+    coefficients : dict or None
+        ``C_z1, C_z2, M, b_z`` of ``design``; ``target`` what was asked.
+    objective : float or None
+        Value of the first objective at ``design`` (``objective_unit``).
+    coefficient_mismatch : float
+        ``max |c / c_target - 1|`` of the design (or of the closest attempt).
+    static_load_mismatch : float
+        ``(p_i - p_atm) A_e / (m_s g) - 1`` of the design: how far it is from carrying
+        the sprung mass (reported for every criterion; enforced by ``static_load``).
+    air_volume, pipe_length : float or None
+        ``V_b + V_r`` (m^3) and ``l_s`` (m) of the design.
+    at_bounds : dict
+        Parameters at a bound of the box (``"lower"``/``"upper"``).
+    starts, converged :
+        Starts tried and how many converged to a checked design.
+    closest : dict or None
+        When not successful: the attempt nearest to feasibility, for diagnosis only.
+    """
+
+    success: bool
+    status: str
+    message: str
+    criterion: str
+    held: dict[str, float]
+    objectives: tuple[str, ...]
+    design: dict[str, float] | None
+    coefficients: dict[str, float] | None
+    target: dict[str, float]
+    objective: float | None
+    objective_unit: str
+    coefficient_mismatch: float
+    static_load_mismatch: float | None
+    air_volume: float | None
+    pipe_length: float | None
+    at_bounds: dict[str, str]
+    starts: int
+    converged: int
+    closest: dict[str, float] | None = None
+    attempts: tuple[dict[str, Any], ...] = field(default=(), repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready values for a report."""
+        return {
+            "success": self.success,
+            "status": self.status,
+            "message": self.message,
+            "criterion": self.criterion,
+            "held": self.held,
+            "objectives": list(self.objectives),
+            "design": self.design,
+            "coefficients": self.coefficients,
+            "target": self.target,
+            "objective": self.objective,
+            "objective_unit": self.objective_unit,
+            "coefficient_mismatch": self.coefficient_mismatch,
+            "static_load_mismatch": self.static_load_mismatch,
+            "air_volume": self.air_volume,
+            "pipe_length": self.pipe_length,
+            "at_bounds": self.at_bounds,
+            "starts": self.starts,
+            "converged": self.converged,
+            "closest": self.closest,
+        }
+
+    def text(self) -> str:
+        """A readable summary."""
+        label = self.criterion + (
+            " " + ", ".join(f"{n} = {v:g} {UNITS[n]}" for n, v in self.held.items()) if self.held else ""
+        )
+        lines = [f"equivalent design ({label}; objectives in order: {', '.join(self.objectives)}): {self.message}"]
+        if self.design is not None:
+            for name in DESIGN_PARAMETERS:
+                mark = f"  (at {self.at_bounds[name]} bound)" if name in self.at_bounds else ""
+                lines.append(f"  {name:18s} {self.design[name]:.6g} {UNITS[name]}{mark}")
+            lines.append(
+                f"  air volume {self.air_volume:.6g} m^3, pipe length {self.pipe_length:.6g} m, "
+                f"coefficients within {self.coefficient_mismatch:.1e} relative, "
+                f"static load (p_i - p_atm) A_e / (m_s g) - 1 = {self.static_load_mismatch:+.2e}"
+            )
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.text()
+
+
+def static_load_mismatch(design: Mapping[str, float], problem: Problem) -> float:
+    """``(p_i - p_atm) A_e / (m_s g) - 1``: 0 when the air spring carries the sprung mass."""
+    bag_area = math.pi * float(design["bag_diameter"]) ** 2 / 4
+    load = (float(design["initial_pressure"]) - float(problem.constants["atmospheric_pressure"])) * bag_area
+    return load / (float(problem.passive_parameters["sprung_mass"]) * STANDARD_GRAVITY) - 1.0
+
+
+def parse_request(text: str) -> tuple[str, Any]:
+    """Parse a command-line request into ``(criterion, value)``.
+
+    Accepted: ``smallest_air_volume``, ``shortest_pipe``, ``static_load``,
+    ``NAME=VALUE[,NAME=VALUE]`` (hold design parameters at values in SI units,
+    e.g. ``bag_diameter=0.15``), also written ``hold:NAME=VALUE``.
+
+    Examples
+    --------
+    >>> parse_request("bag_diameter=0.15")
+    ('hold', {'bag_diameter': 0.15})
+    >>> parse_request("static_load")
+    ('static_load', None)
+    """
+    request = str(text).strip()
+    if request.startswith("hold:"):
+        request = request[5:]
+    if request in CRITERIA and request != "hold":
+        return request, None
+    if "=" not in request:
+        raise ProblemError(
+            f"equivalent-design request must be one of {', '.join(c for c in CRITERIA if c != 'hold')} "
+            f"or NAME=VALUE with NAME one of {', '.join(DESIGN_PARAMETERS)}; got {text!r}"
+        )
+    held = {}
+    for part in request.split(","):
+        name, _, number = part.partition("=")
+        name = name.strip()
+        try:
+            held[name] = float(number)
+        except ValueError:
+            raise ProblemError(f"equivalent-design request {text!r}: {name} needs a number in {UNITS.get(name, 'SI')}; got {number!r}") from None
+    return "hold", held
+
+
+def _held_values(criterion: str, value: Any, problem: Problem) -> dict[str, float]:
+    if criterion != "hold":
+        if value is not None:
+            raise ProblemError(f"criterion {criterion!r} takes no value; got {value!r} (use criterion='hold')")
+        return {}
+    if value is None:
+        raise ProblemError("criterion 'hold' needs value=(name, number) or {name: number, ...}")
+    if isinstance(value, Mapping):
+        items = list(value.items())
+    elif isinstance(value, Sequence) and not isinstance(value, str) and len(value) == 2 and isinstance(value[0], str):
+        items = [(value[0], value[1])]
+    else:
+        raise ProblemError(f"criterion 'hold' needs value=(name, number) or {{name: number}}; got {value!r}")
+    if not 1 <= len(items) <= 2:
+        raise ProblemError(
+            f"criterion 'hold' holds one or two design parameters (the family of equivalent designs has two); got {len(items)}"
+        )
+    held = {}
+    for name, number in items:
+        if name not in DESIGN_PARAMETERS:
+            raise ProblemError(f"held parameter must be one of {', '.join(DESIGN_PARAMETERS)}; got {name!r}")
+        try:
+            number = float(number)
+        except (TypeError, ValueError):
+            raise ProblemError(f"held {name} must be a number in {UNITS[name]}; got {number!r}") from None
+        low, high = problem.design.lower[name], problem.design.upper[name]
+        if not (math.isfinite(number) and low <= number <= high):
+            raise ProblemError(f"held {name} must be within the problem's box [{low:g}, {high:g}] {UNITS[name]}; got {number!r}")
+        held[name] = number
+    return held
+
+
+def _target(values: Mapping[str, float]) -> dict[str, float]:
+    missing = [n for n in RESPONSE_COEFFICIENTS if n not in values]
+    if missing:
+        raise ProblemError(f"target coefficients are missing {', '.join(missing)}; need {', '.join(RESPONSE_COEFFICIENTS)}")
+    target = {n: float(values[n]) for n in RESPONSE_COEFFICIENTS}
+    for name, number in target.items():
+        if not (math.isfinite(number) and number > 0):
+            raise ProblemError(f"target coefficient {name} must be a finite number > 0 {UNITS[name]}; got {number!r}")
+    return target
+
+
+def _objective(name: str, design: Mapping[str, Any], derived: Mapping[str, Any]) -> Any:
+    if name == "smallest_air_volume":
+        return derived["V_b"] + design["reservoir_volume"]
+    return design["pipe_length"]
+
+
+def _physical(
+    problem: Problem, theta: np.ndarray, held_theta: Mapping[int, float], box_tolerance: float
+) -> tuple[np.ndarray, dict[str, float]]:
+    """Clip to the (widened) box, restore held coordinates exactly, and map to SI."""
+    theta = np.clip(np.asarray(theta, dtype=float).ravel(), -box_tolerance, 1.0 + box_tolerance)
+    for index, value in held_theta.items():
+        theta[index] = value
+    design = {n: float(v) for n, v in problem.design.from_unit(theta).items()}
+    if box_tolerance == 0.0:  # round-off of from_unit at theta = 0 or 1
+        design = {n: min(max(v, problem.design.lower[n]), problem.design.upper[n]) for n, v in design.items()}
+    return theta, design
+
+
+def equivalent_designs(
+    target: Mapping[str, float],
+    problem: Problem,
+    *,
+    criterion: str,
+    value: Any = None,
+    secondary: str = "smallest_air_volume",
+    start: Mapping[str, float] | None = None,
+    starts: int = 8,
+    seed: int = 0,
+    rtol: float = 1e-10,
+    box_tolerance: float = 0.0,
+) -> EquivalentDesign:
+    """The design inside the box with the target's coefficients that is best by ``criterion``.
+
+    Parameters
+    ----------
+    target : mapping
+        ``C_z1, C_z2, M, b_z`` (e.g. ``result.coefficients``; other keys are ignored).
+    problem : Problem
+        Supplies the box, the constants, the sprung mass and the atmosphere.
+    criterion : {"smallest_air_volume", "shortest_pipe", "hold", "static_load"}
+        See the module notes.
+    value : (name, number) or mapping, optional
+        For ``hold`` only: the held design parameter(s), SI, inside the box.
+    secondary : {"smallest_air_volume", "shortest_pipe"}
+        For ``hold`` and ``static_load``: what picks one design of what is left
+        (the other criterion then breaks ties).
+    start : mapping, optional
+        A design to start from (e.g. the identified one), tried first.
+    starts : int
+        Number of starts in all: ``start``, the box centre, then seeded random points.
+    seed : int
+        Seed of the random starts.
+    rtol : float
+        Largest accepted ``max |c / c_target - 1|`` (and static-load mismatch).
+    box_tolerance : float
+        Widen the scaled box to ``[-box_tolerance, 1 + box_tolerance]``. 0 (the
+        strict box) by default. An identified design may lie outside the strict
+        box by Ipopt's ``bound_relax_factor`` (1e-8 in theta by default); when it
+        sits at a vertex of the box, its own coefficients are then met by no
+        design strictly inside, and ``box_tolerance=1e-8`` accepts the same
+        relaxation the identification used.
+
+    Returns
+    -------
+    EquivalentDesign
+        ``success`` False (``design`` None) when no start gives a checked design.
+    """
+    if criterion not in CRITERIA:
+        raise ProblemError(f"criterion must be one of {', '.join(CRITERIA)}; got {criterion!r}")
+    if secondary not in SECONDARY_CRITERIA:
+        raise ProblemError(f"secondary must be one of {', '.join(SECONDARY_CRITERIA)}; got {secondary!r}")
+    if isinstance(starts, bool) or not isinstance(starts, int) or starts < 1:
+        raise ProblemError(f"starts must be an integer >= 1; got {starts!r}")
+    if not (math.isfinite(rtol) and 0 < rtol < 1):
+        raise ProblemError(f"rtol must be within (0, 1); got {rtol!r}")
+    if not (math.isfinite(box_tolerance) and 0 <= box_tolerance <= 1e-3):
+        raise ProblemError(f"box_tolerance must be within [0, 1e-3]; got {box_tolerance!r}")
+    goal = _target(target)
+    held = _held_values(criterion, value, problem)
+    if criterion in SECONDARY_CRITERIA:
+        first = criterion
+    else:
+        first = secondary
+    objectives = (first, next(c for c in SECONDARY_CRITERIA if c != first))
+
+    theta = ca.SX.sym("theta", len(DESIGN_PARAMETERS))
+    design = problem.design.from_unit(theta)
+    derived = coefficient_expressions(design, problem.constants)
+    constraints = [ca.log(derived[n]) - math.log(goal[n]) for n in RESPONSE_COEFFICIENTS]
+    if criterion == "static_load":
+        load = (design["initial_pressure"] - float(problem.constants["atmospheric_pressure"])) * derived["A_e"]
+        constraints.append(load / (float(problem.passive_parameters["sprung_mass"]) * STANDARD_GRAVITY) - 1.0)
+    g = ca.vertcat(*constraints)
+    log_objectives = [ca.log(_objective(name, design, derived)) for name in objectives]
+    bound = ca.SX.sym("bound")
+    options = {"ipopt": dict(IPOPT_OPTIONS), "print_time": False, "error_on_fail": False}
+    first_solver = ca.nlpsol("equivalent_design", "ipopt", {"x": theta, "f": log_objectives[0], "g": g}, options)
+    tie_solver = ca.nlpsol(
+        "equivalent_design_tie",
+        "ipopt",
+        {"x": theta, "p": bound, "f": log_objectives[1], "g": ca.vertcat(g, log_objectives[0] - bound)},
+        options,
+    )
+    objective_function = ca.Function("objectives", [theta], [ca.exp(f) for f in log_objectives])
+
+    lbx, ubx = np.full(theta.numel(), -box_tolerance), np.full(theta.numel(), 1.0 + box_tolerance)
+    held_theta = {}
+    for name, number in held.items():
+        index = DESIGN_PARAMETERS.index(name)
+        held_theta[index] = float(problem.design.to_unit({**problem.design.initial, name: number})[index])
+        lbx[index] = ubx[index] = held_theta[index]
+    n_g = g.numel()
+
+    def check(theta_value: np.ndarray, stats: dict[str, Any]) -> dict[str, Any]:
+        theta_value, physical = _physical(problem, theta_value, held_theta, box_tolerance)
+        values = coefficients(physical, problem.constants)
+        mismatch = max(abs(values[n] / goal[n] - 1.0) for n in RESPONSE_COEFFICIENTS)
+        load = static_load_mismatch(physical, problem)
+        status = str(stats.get("return_status", "unknown"))
+        valid = status in _SUCCESS_STATUS and mismatch <= rtol and (criterion != "static_load" or abs(load) <= rtol)
+        first_value = float(objective_function(theta_value)[0])
+        return {
+            "theta": theta_value,
+            "design": physical,
+            "status": status,
+            "iterations": int(stats.get("iter_count", 0)),
+            "mismatch": mismatch,
+            "static_load_mismatch": load,
+            "objective": first_value,
+            "valid": valid,
+        }
+
+    rng = np.random.default_rng(seed)
+    candidates = []
+    if start is not None:
+        candidates.append(problem.design.to_unit({n: float(start[n]) for n in DESIGN_PARAMETERS}))
+    candidates.append(np.full(theta.numel(), 0.5))
+    while len(candidates) < starts:
+        candidates.append(rng.uniform(0.05, 0.95, theta.numel()))
+    attempts = []
+    for x0 in candidates[:starts]:
+        x0 = np.clip(np.asarray(x0, dtype=float), -box_tolerance, 1.0 + box_tolerance)
+        for index, number in held_theta.items():
+            x0[index] = number
+        solution = first_solver(x0=x0, lbx=lbx, ubx=ubx, lbg=np.zeros(n_g), ubg=np.zeros(n_g))
+        attempts.append(check(np.array(solution["x"]).ravel(), first_solver.stats()))
+    valid = [a for a in attempts if a["valid"]]
+    label = criterion + (" " + ", ".join(f"{n} = {v:g} {UNITS[n]}" for n, v in held.items()) if held else "")
+    if not valid:
+        closest = min(attempts, key=lambda a: a["mismatch"] + (abs(a["static_load_mismatch"]) if criterion == "static_load" else 0.0))
+        statuses = sorted({a["status"] for a in attempts})
+        wants = ", ".join(f"{n} = {goal[n]:.6g} {UNITS[n]}" for n in RESPONSE_COEFFICIENTS)
+        extra = " that carries the sprung mass" if criterion == "static_load" else ""
+        extra += (" with " + ", ".join(f"{n} = {v:g} {UNITS[n]}" for n, v in held.items())) if held else ""
+        message = (
+            f"no design inside the box{extra} has {wants}: Ipopt returned {', '.join(statuses)} from all {len(attempts)} starts; "
+            f"the closest attempt misses the coefficients by {closest['mismatch']:.2e} relative"
+            + (f" and the static load by {closest['static_load_mismatch']:+.2e}" if criterion == "static_load" else "")
+        )
+        return EquivalentDesign(
+            success=False,
+            status=closest["status"],
+            message=message,
+            criterion=criterion,
+            held=held,
+            objectives=objectives,
+            design=None,
+            coefficients=None,
+            target=goal,
+            objective=None,
+            objective_unit=_OBJECTIVE_UNITS[objectives[0]],
+            coefficient_mismatch=closest["mismatch"],
+            static_load_mismatch=closest["static_load_mismatch"],
+            air_volume=None,
+            pipe_length=None,
+            at_bounds={},
+            starts=len(attempts),
+            converged=0,
+            closest=closest["design"],
+            attempts=tuple(attempts),
+        )
+    best = min(valid, key=lambda a: a["objective"])
+    tie_note = ""
+    # Second objective, the first held within TIE_TOLERANCE of its optimum.
+    limit = math.log(best["objective"]) + TIE_TOLERANCE
+    solution = tie_solver(
+        x0=best["theta"], p=limit, lbx=lbx, ubx=ubx, lbg=np.concatenate([np.zeros(n_g), [-np.inf]]), ubg=np.zeros(n_g + 1)
+    )
+    tied = check(np.array(solution["x"]).ravel(), tie_solver.stats())
+    if tied["valid"] and math.log(tied["objective"]) <= limit + 1e-12:
+        chosen = tied
+    else:
+        chosen = best
+        tie_note = f"; the tie-break by {objectives[1]} did not converge ({tied['status']}), first-stage design kept"
+    physical = chosen["design"]
+    values = coefficients(physical, problem.constants)
+    at_bounds = {}
+    for i, name in enumerate(DESIGN_PARAMETERS):
+        if chosen["theta"][i] <= 1e-6:  # the identification's threshold
+            at_bounds[name] = "lower"
+        elif chosen["theta"][i] >= 1 - 1e-6:
+            at_bounds[name] = "upper"
+    derived_values = coefficient_expressions(physical, problem.constants)
+    air_volume = float(derived_values["V_b"] + physical["reservoir_volume"])
+    message = (
+        f"{label}: Ipopt {chosen['status']}; {len(valid)} of {len(attempts)} starts converged to a checked design; "
+        f"{_OBJECTIVE_QUANTITY[objectives[0]]} = {chosen['objective']:.6g} {_OBJECTIVE_UNITS[objectives[0]]}" + tie_note
+    )
+    return EquivalentDesign(
+        success=True,
+        status=chosen["status"],
+        message=message,
+        criterion=criterion,
+        held=held,
+        objectives=objectives,
+        design=physical,
+        coefficients={n: values[n] for n in RESPONSE_COEFFICIENTS},
+        target=goal,
+        objective=chosen["objective"],
+        objective_unit=_OBJECTIVE_UNITS[objectives[0]],
+        coefficient_mismatch=chosen["mismatch"],
+        static_load_mismatch=chosen["static_load_mismatch"],
+        air_volume=air_volume,
+        pipe_length=physical["pipe_length"],
+        at_bounds=at_bounds,
+        starts=len(attempts),
+        converged=len(valid),
+        attempts=tuple(attempts),
+    )
+
+
+def response_check(
+    source: Any,
+    design: Mapping[str, float] | EquivalentDesign,
+    *,
+    reference: Mapping[str, float] | None = None,
+    tolerances: Mapping[str, float] | None = None,
+) -> dict[str, float]:
+    """Largest body-displacement difference (m) per fitted road between two designs.
+
+    Both designs are simulated by CVODES with the exact (non-smooth) air car on
+    the exact roads over the problem's horizon, sampled at its validation step.
+
+    Parameters
+    ----------
+    source : IdentificationResult or Problem
+        Roads, horizon and vehicle; a result also supplies the reference design.
+    design : mapping or EquivalentDesign
+        The design to compare (an unsuccessful EquivalentDesign is an error).
+    reference : mapping, optional
+        The design to compare against (default: the result's identified design;
+        required with a Problem).
+    tolerances : mapping, optional
+        CVODES options (default: the problem's validation ``reltol``/``abstol``).
+    """
+    from airspring.simulate import simulate
+
+    if isinstance(source, Problem):
+        problem = source
+        if reference is None:
+            raise ProblemError("response_check with a Problem needs reference=<design>")
+    else:
+        problem = getattr(source, "problem", None)
+        if not isinstance(problem, Problem):
+            raise ProblemError(f"response_check needs an IdentificationResult or a Problem; got {type(source).__name__}")
+        if reference is None:
+            reference = source.design
+    if isinstance(design, EquivalentDesign):
+        if not design.success or design.design is None:
+            raise ProblemError(f"response_check: the equivalent design was not found ({design.message})")
+        design = design.design
+    step = float(problem.validation.get("sample_step", 1e-3))
+    options = tolerances or {"reltol": float(problem.validation["reltol"]), "abstol": float(problem.validation["abstol"])}
+    times = np.linspace(0.0, problem.horizon, int(round(problem.horizon / step)) + 1)
+    model = build_air_quarter_car(problem.constants, smoothing="exact")
+    vehicle = problem.vehicle_parameters
+    differences = {}
+    for case in problem.roads:
+        runs = [
+            simulate(model, {**{n: float(d[n]) for n in DESIGN_PARAMETERS}, **vehicle}, case.road, times=times, tolerances=options)
+            for d in (design, reference)
+        ]
+        differences[case.name] = float(np.max(np.abs(runs[0]["body_displacement"] - runs[1]["body_displacement"])))
+    return differences
