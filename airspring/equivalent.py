@@ -55,7 +55,16 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from airspring.air_spring import DESIGN_PARAMETERS, RESPONSE_COEFFICIENTS, UNITS, build_air_quarter_car, coefficient_expressions, coefficients
+from airspring.air_spring import (
+    DESIGN_PARAMETERS,
+    GRAVITY,
+    RESPONSE_COEFFICIENTS,
+    UNITS,
+    build_air_quarter_car,
+    coefficient_expressions,
+    coefficients,
+    static_load_residual,
+)
 from airspring.errors import ProblemError
 from airspring.problem import Problem
 
@@ -73,7 +82,7 @@ __all__ = [
 CRITERIA = ("smallest_air_volume", "shortest_pipe", "hold", "static_load")
 SECONDARY_CRITERIA = ("smallest_air_volume", "shortest_pipe")
 #: m/s^2 (standard gravity).
-STANDARD_GRAVITY = 9.80665
+STANDARD_GRAVITY = GRAVITY  # kept for callers of this module
 _OBJECTIVE_UNITS = {"smallest_air_volume": "m^3", "shortest_pipe": "m"}
 _OBJECTIVE_QUANTITY = {"smallest_air_volume": "air volume V_b + V_r", "shortest_pipe": "pipe length l_s"}
 _SUCCESS_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -195,9 +204,8 @@ class EquivalentDesign:
 
 def static_load_mismatch(design: Mapping[str, float], problem: Problem) -> float:
     """``(p_i - p_atm) A_e / (m_s g) - 1``: 0 when the air spring carries the sprung mass."""
-    bag_area = math.pi * float(design["bag_diameter"]) ** 2 / 4
-    load = (float(design["initial_pressure"]) - float(problem.constants["atmospheric_pressure"])) * bag_area
-    return load / (float(problem.passive_parameters["sprung_mass"]) * STANDARD_GRAVITY) - 1.0
+    numbers = {name: float(value) for name, value in design.items()}
+    return float(static_load_residual(numbers, problem.constants, float(problem.passive_parameters["sprung_mass"])))
 
 
 def parse_request(text: str) -> tuple[str, Any]:
@@ -369,8 +377,7 @@ def equivalent_designs(
     derived = coefficient_expressions(design, problem.constants)
     constraints = [ca.log(derived[n]) - math.log(goal[n]) for n in RESPONSE_COEFFICIENTS]
     if criterion == "static_load":
-        load = (design["initial_pressure"] - float(problem.constants["atmospheric_pressure"])) * derived["A_e"]
-        constraints.append(load / (float(problem.passive_parameters["sprung_mass"]) * STANDARD_GRAVITY) - 1.0)
+        constraints.append(static_load_residual(design, problem.constants, float(problem.passive_parameters["sprung_mass"])))
     g = ca.vertcat(*constraints)
     log_objectives = [ca.log(_objective(name, design, derived)) for name in objectives]
     bound = ca.SX.sym("bound")

@@ -283,7 +283,7 @@ def _save(folder: Path | None, key: str, outcome: StartOutcome) -> None:
 
 
 class _Terminate(Exception):
-    """SIGTERM, turned into an exception so the run stops like after Ctrl-C."""
+    """Raised when Ctrl-C or SIGTERM asked the run to stop."""
 
 
 def multistart(
@@ -340,7 +340,11 @@ def multistart(
             _save(folder, key, outcome)
     pending = [i for i in range(len(designs)) if i not in finished]
 
+    stop = {"requested": False}
+
     def report(outcome: StartOutcome) -> None:
+        if stop["requested"]:  # an outcome cut short by the interrupt is not a failed start
+            raise _Terminate()
         finished[outcome.index] = outcome
         _save(folder, key, outcome)
         if progress is not None:
@@ -348,15 +352,20 @@ def multistart(
             progress(len(finished), len(designs), min(good) if good else None, sum(not o.success for o in finished.values()))
 
     interrupted = False
-    previous = signal.getsignal(signal.SIGTERM)
 
-    def on_term(signum: int, frame: Any) -> None:
-        raise _Terminate()
+    def on_signal(signum: int, frame: Any) -> None:
+        # Remember the request: inside Ipopt, CasADi turns the exception into a
+        # stopped solve and returns, and the outcome that comes back must then be
+        # dropped, not saved as a failure (so that resume runs it again).
+        stop["requested"] = True
+        raise KeyboardInterrupt
 
-    try:
-        signal.signal(signal.SIGTERM, on_term)
-    except ValueError:  # not the main thread: leave SIGTERM alone
-        previous = None
+    previous = {}
+    for number in (signal.SIGINT, signal.SIGTERM):
+        try:
+            previous[number] = signal.signal(number, on_signal)
+        except ValueError:  # not the main thread: leave the signals alone
+            break
     outcomes: tuple[StartOutcome, ...] = ()
     optima: list[Optimum] = []
     best = None
@@ -378,8 +387,8 @@ def multistart(
         optima = cluster(outcomes, problem)
         final_optima = []
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
     settings = {"starts": starts, "seed": seed, "workers": workers, "scheduler": scheduler, "refine": refine, "fingerprint": key,
                 "exploration_intervals_per_second": float(explore.mesh["intervals_per_second"])}
     return MultistartResult(outcomes, tuple(final_optima), tuple(optima), best, interrupted, time.perf_counter() - clock, settings)

@@ -13,6 +13,7 @@ import json
 import os
 import platform
 import tempfile
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,9 @@ __all__ = [
     "result_document",
     "write_result",
     "write_road_csv",
+    "write_outputs",
+    "ProgressBar",
+    "multistart_text",
     "summary_text",
     "validation_passed",
     "NRMSE_AGREEMENT",
@@ -41,8 +45,9 @@ NRMSE_AGREEMENT = 0.02
 
 FOUR_COEFFICIENTS_NOTE = (
     "The response depends on the six design parameters only through the four coefficients "
-    "(C_z1, C_z2, M, b_z): every design with the same four fits exactly as well "
-    "(a two-parameter family; docs/model.md, section 2), so this design is one of many."
+    "(C_z1, C_z2, M, b_z): designs with the same four fit exactly as well (a two-parameter family; "
+    "docs/model.md, section 2). Whether other members lie inside the box depends on the active bounds: "
+    "--identifiability says, --equivalent finds them."
 )
 
 
@@ -185,6 +190,66 @@ def write_road_csv(path: Path, result: IdentificationResult, check: RoadValidati
     for row in zip(time, road, check.target, air, collocation, check.target - air):
         writer.writerow([f"{value:.9g}" for value in row])
     write_atomic(Path(path), buffer.getvalue())
+
+
+def write_outputs(folder: Path, result: IdentificationResult, checks: Sequence[RoadValidation], document: dict[str, Any]) -> None:
+    """Every file of a run: one CSV and one figure per road, the overview, then ``result.json``.
+
+    ``result.json`` is written last, so its presence means the run's files are complete.
+    """
+    from airspring.plots import overview_figure, road_figure, save_figure
+
+    converged = result.success
+    for check in checks:
+        write_road_csv(folder / f"{check.name}.csv", result, check, converged=converged)
+        save_figure(road_figure(check, converged=converged), folder / f"{check.name}.png")
+    save_figure(overview_figure(checks, converged=converged), folder / "overview.png")
+    write_result(folder / "result.json", document)
+
+
+class ProgressBar:
+    """``[done/total] best J  failures F`` on a stream: redrawn in place on a terminal,
+    one line per update otherwise (a log file stays readable)."""
+
+    def __init__(self, stream: Any) -> None:
+        self.stream = stream
+        self.clock = time.perf_counter()
+        self.terminal = bool(getattr(stream, "isatty", lambda: False)())
+
+    def __call__(self, done: int, total: int, best: float | None, failures: int) -> None:
+        width = 24
+        filled = int(width * done / max(total, 1))
+        best_text = "-" if best is None else f"{best:.6e}"
+        line = (
+            f"[{'#' * filled}{'.' * (width - filled)}] {done}/{total} starts  best {best_text}  "
+            f"failures {failures}  {time.perf_counter() - self.clock:.0f} s"
+        )
+        if self.terminal:
+            self.stream.write("\r" + line + ("\n" if done == total else ""))
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+
+def multistart_text(run: Any) -> str:
+    """The distinct optima of a multistart run, best first, and its failures."""
+    lines = [
+        f"multistart: {len(run.outcomes)} starts ({run.settings['starts']} Latin hypercube, seed {run.settings['seed']}, "
+        f"plus the problem's guess) in {run.seconds:.0f} s; {len(run.failures)} failed"
+        + ("; INTERRUPTED" if run.interrupted else "")
+    ]
+    for failure in run.failures:
+        lines.append(f"  start {failure.index:3d} failed: {failure.status}")
+    lines.append(f"  exploring starts reached {len(run.exploration_optima)} distinct optima (first seconds, coarse mesh)")
+    if run.optima:
+        lines.append(f"  distinct optima of the full problem (refined): {len(run.optima)}")
+        lines.append(f"  {'objective':>14s} {'starts':>6s} {'C_z1':>10s} {'C_z2':>10s} {'M':>9s} {'b_z':>10s}")
+        for optimum in run.optima:
+            c = optimum.coefficients
+            lines.append(
+                f"  {optimum.objective:14.6e} {optimum.count:6d} {c['C_z1']:10.5g} {c['C_z2']:10.5g} {c['M']:9.4g} {c['b_z']:10.5g}"
+            )
+    return "\n".join(lines)
 
 
 def _number(value: float, unit: str) -> str:

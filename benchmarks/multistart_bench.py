@@ -1,0 +1,76 @@
+"""Multistart benchmark: 32 starts of the article's case on 2 workers.
+
+Prints wall time, starts per minute, failures and distinct optima (exploring
+and refined), beside one plain identification from the problem's own guess run
+in the same process as the baseline. Run from the repository root:
+
+    python benchmarks/multistart_bench.py [--starts 32] [--workers 2] [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+
+from airspring import identify, load_problem
+from airspring.multistart import multistart
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--starts", type=int, default=32)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", help="write the figures to this file")
+    arguments = parser.parse_args()
+    problem = load_problem(None)
+    print(f"multistart benchmark: {problem.source}, {arguments.starts} starts + the guess, {arguments.workers} workers, "
+          f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
+
+    clock = time.perf_counter()
+    single = identify(problem)
+    single_seconds = time.perf_counter() - clock
+    print(f"baseline, one identification from the guess: {single_seconds:.1f} s, J = {single.objective:.6e}, {single.status}")
+
+    clock = time.perf_counter()
+    run = multistart(problem, starts=arguments.starts, seed=arguments.seed, workers=arguments.workers)
+    wall = time.perf_counter() - clock
+    explore_seconds = [o.seconds for o in run.outcomes]
+    figures = {
+        "wall_seconds": wall,
+        "starts": len(run.outcomes),
+        "starts_per_minute": len(run.outcomes) / wall * 60,
+        "failures": len(run.failures),
+        "failure_statuses": sorted({o.status for o in run.failures}),
+        "median_start_seconds": statistics.median(explore_seconds),
+        "exploration_optima": len(run.exploration_optima),
+        "distinct_optima": len(run.optima),
+        "optima": [{"objective": o.objective, "starts": o.count, "coefficients": o.coefficients} for o in run.optima],
+        "best_objective": None if run.best is None else run.best.objective,
+        "single_objective": single.objective,
+        "single_seconds": single_seconds,
+        "target_met": wall < 180.0,
+    }
+    print(f"wall {wall:.1f} s for {len(run.outcomes)} starts ({figures['starts_per_minute']:.1f} starts/min; "
+          f"median {figures['median_start_seconds']:.1f} s per exploring start)")
+    print(f"failures: {len(run.failures)} {figures['failure_statuses']}")
+    print(f"distinct optima: {len(run.exploration_optima)} while exploring, {len(run.optima)} after refinement")
+    for optimum in run.optima:
+        c = optimum.coefficients
+        print(f"  J = {optimum.objective:.6e} from {optimum.count} starts: C_z1 {c['C_z1']:.5g}, C_z2 {c['C_z2']:.5g}, "
+              f"M {c['M']:.4g}, b_z {c['b_z']:.5g}")
+    best = figures["best_objective"]
+    if best is not None:
+        print(f"best multistart J = {best:.6e} against {single.objective:.6e} from the guess alone "
+              f"({(best / single.objective - 1) * 100:+.3f} %)")
+    print(f"target: 32 starts in under 3 minutes: {'met' if figures['target_met'] else 'NOT met'}")
+    if arguments.json:
+        with open(arguments.json, "w") as stream:
+            json.dump(figures, stream, indent=1)
+
+
+if __name__ == "__main__":
+    main()
