@@ -68,9 +68,10 @@ from airspring.air_spring import (
     coefficient_expressions,
     coefficients,
 )
-from airspring.collocation import interval_function, make_mesh, march, road_inputs
+from airspring.collocation import interval_function, march, road_inputs
 from airspring.errors import ProblemError, SolveError
 from airspring.problem import Problem, RoadCase
+from airspring.transcription import problem_mesh, wheel_kicks
 
 __all__ = [
     "RoadSensitivity",
@@ -299,19 +300,11 @@ def _solve_sensitivity(y: ca.MX, g: ca.MX, z: ca.MX, parameter: ca.MX, y_value: 
 
 def _road(case: RoadCase, problem: Problem, design: dict[str, float], eps: float, ips: float,
           design_model: Any, coefficient_model: Any, times: np.ndarray | None) -> tuple[RoadSensitivity, Any]:
-    mesh = make_mesh(
-        case.road,
-        problem.horizon,
-        intervals_per_second=ips,
-        degree=int(problem.mesh["degree"]),
-        scheme=str(problem.mesh["scheme"]),
-        grading=float(problem.mesh.get("grading", 1.0)),
-    )
+    mesh = problem_mesh(problem, case.road, ips)
     inputs = road_inputs(case.road, mesh)
     vehicle = problem.vehicle_parameters
     n_x, n, degree = design_model.n_states, mesh.n_intervals, mesh.scheme.degree
-    kicks = np.zeros((n_x, n))
-    kicks[design_model.state_index("wheel_velocity")] = vehicle["tyre_damping_coefficient"] * mesh.jump_before / vehicle["unsprung_mass"]
+    kicks = wheel_kicks(design_model, mesh, vehicle)
     initial = design_model.initial_state(float(case.road.displacement(0.0)))
     p_design = design_model.parameter_vector({**design, **vehicle})
     trajectory = march(design_model, mesh, inputs, p_design, initial, eps=eps)

@@ -34,7 +34,7 @@ from airspring.collocation import CollocationTrajectory, Mesh, interval_function
 from airspring.model import Model
 from airspring.problem import Problem, RoadCase
 
-__all__ = ["Transcription"]
+__all__ = ["Transcription", "problem_mesh", "wheel_kicks"]
 
 
 @dataclass(eq=False)
@@ -70,24 +70,35 @@ def _trapezoid_weights(times: np.ndarray) -> np.ndarray:
     return weights / (times[-1] - times[0])
 
 
-def _prepare_road(
-    case: RoadCase, problem: Problem, intervals_per_second: float, passive_model: Model, air_model: Model
-) -> _RoadData:
-    mesh = make_mesh(
-        case.road,
+def problem_mesh(problem: Problem, road: Any, intervals_per_second: float) -> Mesh:
+    """The mesh of one road with the problem's scheme, degree and grading."""
+    return make_mesh(
+        road,
         problem.horizon,
         intervals_per_second=intervals_per_second,
         degree=int(problem.mesh["degree"]),
         scheme=str(problem.mesh["scheme"]),
         grading=float(problem.mesh.get("grading", 1.0)),
     )
-    inputs = road_inputs(case.road, mesh)
-    start_height = float(case.road.displacement(0.0))
-    vehicle = problem.vehicle_parameters
-    kicks = np.zeros((air_model.n_states, mesh.n_intervals))
-    kicks[air_model.state_index("wheel_velocity")] = (
+
+
+def wheel_kicks(model: Model, mesh: Mesh, vehicle: Mapping[str, float]) -> np.ndarray:
+    """State jump at the start of every interval, ``(n_x, N)``: the wheel-velocity kick
+    ``c_t * jump / m_u`` where the road jumps (model.md section 4), zero elsewhere."""
+    kicks = np.zeros((model.n_states, mesh.n_intervals))
+    kicks[model.state_index("wheel_velocity")] = (
         vehicle["tyre_damping_coefficient"] * mesh.jump_before / vehicle["unsprung_mass"]
     )
+    return kicks
+
+
+def _prepare_road(
+    case: RoadCase, problem: Problem, intervals_per_second: float, passive_model: Model, air_model: Model
+) -> _RoadData:
+    mesh = problem_mesh(problem, case.road, intervals_per_second)
+    inputs = road_inputs(case.road, mesh)
+    start_height = float(case.road.displacement(0.0))
+    kicks = wheel_kicks(air_model, mesh, problem.vehicle_parameters)
     initial_state = air_model.initial_state(start_height)
     if case.target is None:
         passive = march(
