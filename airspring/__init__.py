@@ -7,6 +7,7 @@ The pipeline, one module a step::
     roads (roads) ───────────┘                                            │
                                                   validation by integrator (simulate)
                                                   report: JSON, CSV, plots
+                                                  exported CasADi functions (export)
 
 Submodules are imported on first use, so ``import airspring`` stays cheap.
 """
@@ -38,6 +39,11 @@ _SUBMODULES = (
     "validation",
     "report",
     "plots",
+    "multistart",
+    "identifiability",
+    "equivalent",
+    "codegen",
+    "export",
 )
 
 #: The everyday API, importable from the top level: ``from airspring import identify``.
@@ -59,6 +65,9 @@ _SHORTCUTS = {
     "ISO8608Road": "roads",
     "CsvRoad": "roads",
     "AirspringError": "errors",
+    "identifiability_report": "identifiability",
+    "equivalent_designs": "equivalent",
+    "load_function": "export",
 }
 
 __all__ = [*_SHORTCUTS, "__version__"]

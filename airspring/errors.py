@@ -14,6 +14,7 @@ __all__ = [
     "ProblemError",
     "RoadError",
     "SolveError",
+    "ExportError",
 ]
 
 
@@ -35,3 +36,7 @@ class RoadError(AirspringError, ValueError):
 
 class SolveError(AirspringError, RuntimeError):
     """A solver (Ipopt, a rootfinder, an integrator) did not succeed."""
+
+
+class ExportError(AirspringError, ValueError):
+    """An exported function or its manifest is missing, corrupt or from another CasADi version."""

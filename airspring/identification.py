@@ -30,7 +30,7 @@ from airspring.problem import Problem
 from airspring.quarter_car import build_passive_quarter_car
 from airspring.transcription import Transcription
 
-__all__ = ["identify", "IdentificationResult", "RoadFit", "DEFAULT_IPOPT_OPTIONS"]
+__all__ = ["identify", "IdentificationResult", "RoadFit", "DEFAULT_IPOPT_OPTIONS", "WARM_START_OPTIONS"]
 
 #: Ipopt options used unless the problem overrides them. MUMPS's own scaling is
 #: switched off: the NLP is scaled by construction, and with MUMPS scaling on, the
@@ -50,7 +50,7 @@ DEFAULT_IPOPT_OPTIONS: dict[str, Any] = {
     "bound_relax_factor": 0.0,
 }
 
-_WARM_START_OPTIONS: dict[str, Any] = {
+WARM_START_OPTIONS: dict[str, Any] = {
     "warm_start_init_point": "yes",
     "warm_start_bound_push": 1e-9,
     "warm_start_slack_bound_push": 1e-9,
@@ -277,7 +277,7 @@ def _identify_once(
                 stats = cold.stats()
             else:
                 if warm is None:
-                    warm_options = {**base, "ipopt": {**base["ipopt"], **_WARM_START_OPTIONS}}
+                    warm_options = {**base, "ipopt": {**base["ipopt"], **WARM_START_OPTIONS}}
                     warm = ca.nlpsol("airspring_identification_warm", "ipopt", transcription.nlp, warm_options)
                 solution = warm(x0=solution["x"], lam_x0=solution["lam_x"], lam_g0=solution["lam_g"], p=width, **bounds)
                 stats = warm.stats()

@@ -1,0 +1,322 @@
+"""Named-I/O CasADi functions to files: ``python -m airspring.export [PROBLEM.toml] [--out DIR]``.
+
+:func:`export` writes, for a problem, one serialized ``.casadi`` file per
+function (models, GENSYS coefficient map, one-road simulators, the
+identification), C code of the model functions (``airspring_models.c`` and
+``.h``) and ``manifest.json``, which lists every function with its file,
+SHA-256, the CasADi version that wrote it, and the name, shape, unit and
+meaning of every input and output. The files need only ``casadi`` (and the
+CasADi version that wrote them) to load; :func:`load_function` is the
+package's checked loader. The functions themselves are built by
+:mod:`airspring.codegen`; docs/export.md lists them with their signatures.
+
+Exit codes of the command line: 0 written; 2 bad input (one line on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from airspring import __version__
+from airspring.errors import AirspringError, ExportError
+from airspring.problem import Problem
+
+__all__ = ["ExportError", "export", "load_function", "load_export", "read_manifest", "main", "MANIFEST_NAME", "C_BASENAME"]
+
+MANIFEST_NAME = "manifest.json"
+C_BASENAME = "airspring_models"
+FORMAT, FORMAT_VERSION = "airspring-export", 1
+#: Default horizon (s) of the exported identification: its file grows by about
+#: 5 MB per road and second of horizon (CasADi serializes Ipopt's derivative
+#: functions), so the default is short; the problem's own horizon when shorter.
+IDENTIFICATION_HORIZON = 2.0
+EXIT_SUCCESS, EXIT_BAD_INPUT = 0, 2
+
+
+# -- writing -----------------------------------------------------------------
+
+
+def _io_records(function: ca.Function, meta: Mapping[str, dict], *, inputs: bool) -> list[dict]:
+    names = function.name_in() if inputs else function.name_out()
+    records = []
+    for i, name in enumerate(names):
+        sparsity = function.sparsity_in(i) if inputs else function.sparsity_out(i)
+        described = {k: v for k, v in meta[name].items() if k != "name"}
+        record = {"name": name, "shape": [sparsity.size1(), sparsity.size2()], **described}
+        if inputs:
+            default = float(function.default_in(i))
+            record["default"] = None if np.isnan(default) else default
+        records.append(record)
+    return records
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _save(function: ca.Function, path: Path) -> None:
+    partial = path.with_name(path.name + ".partial")
+    function.save(str(partial))
+    os.replace(partial, path)
+
+
+def export(
+    problem: Problem | None,
+    out: str | os.PathLike[str],
+    *,
+    identification_horizon: float = IDENTIFICATION_HORIZON,
+    simulators: bool = True,
+    sample_step: float | None = None,
+    c_code: bool = True,
+    printer: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Write every exported function of ``problem`` into ``out``; returns the manifest.
+
+    Parameters
+    ----------
+    problem : airspring.problem.Problem or None
+        None: the article's case (``problems/paper.toml``).
+    out : path
+        Folder, created if needed; files of the same names are replaced and
+        ``manifest.json`` is written last.
+    identification_horizon : float
+        Horizon (s) of the exported identification (at most the problem's);
+        0 exports none.
+    simulators : bool
+        Whether to export the one-road simulators.
+    sample_step : float, optional
+        Step (s) of the simulators' output grid; default the problem's
+        ``validation.sample_step``, the grid the package validates on. Their
+        files grow by about 0.5 MB per 1000 grid points.
+    c_code : bool
+        Whether to generate C code of the model functions.
+    printer : callable, optional
+        Receives one line per file written.
+    """
+    from airspring.codegen import coefficient_map, generate_c, identification, model_functions, simulators as sims
+
+    if problem is None:
+        from airspring.problem_file import load_problem
+
+        problem = load_problem(None)
+    if not (np.isfinite(identification_horizon) and identification_horizon >= 0):
+        raise ExportError(f"identification_horizon must be a finite number >= 0 s; got {identification_horizon}")
+    if sample_step is not None and not (np.isfinite(sample_step) and 0 < sample_step <= problem.horizon / 2):
+        raise ExportError(f"sample_step must be within (0, {problem.horizon / 2:g}] s (half the horizon); got {sample_step}")
+    folder = Path(out)
+    if folder.exists() and not folder.is_dir():
+        raise ExportError(f"output {folder} exists and is not a folder")
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / MANIFEST_NAME).unlink(missing_ok=True)
+    say = printer or (lambda line: None)
+
+    exported = [*model_functions(problem.constants, eps=float(problem.eps_schedule[-1])), coefficient_map(problem.constants)]
+    if simulators:
+        step = float(problem.validation.get("sample_step", 1e-3) if sample_step is None else sample_step)
+        exported += sims(problem, np.linspace(0.0, problem.horizon, int(round(problem.horizon / step)) + 1))
+    if identification_horizon > 0:
+        exported.append(identification(problem, identification_horizon))
+    functions = {}
+    for item in exported:
+        path = folder / f"{item.name}.casadi"
+        _save(item.function, path)
+        functions[item.name] = {
+            "file": path.name,
+            "sha256": _sha256(path),
+            "bytes": path.stat().st_size,
+            "casadi_version": ca.__version__,
+            "kind": item.kind,
+            "description": item.description,
+            "inputs": _io_records(item.function, item.inputs, inputs=True),
+            "outputs": _io_records(item.function, item.outputs, inputs=False),
+            "settings": item.settings,
+            "c_code": f"{C_BASENAME}.c" if (c_code and item.c_code) else None,
+        }
+        say(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
+    manifest: dict[str, Any] = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "airspring_version": __version__,
+        "casadi_version": ca.__version__,
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "problem": {"source": problem.source, "title": problem.title, "horizon": problem.horizon,
+                    "roads": [c.name for c in problem.roads], "checks": [r.name for r in problem.checks]},
+        "functions": functions,
+    }
+    if c_code:
+        names = [item.name for item in exported if item.c_code]
+        source, header = generate_c([item.function for item in exported if item.c_code], folder, C_BASENAME)
+        manifest["c_code"] = {
+            "source": source.name,
+            "header": header.name,
+            "sha256": _sha256(source),
+            "functions": names,
+            "casadi_real": "double",
+            "casadi_int": "long long int",
+            "build": f"cc -shared -fPIC -O2 {source.name} -o lib{C_BASENAME}.so -lm",
+            "api": "int NAME(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem); "
+            "NAME_work(&n_arg, &n_res, &n_iw, &n_w) gives the sizes",
+        }
+        say(f"wrote {source} and {header.name}")
+    partial = folder / (MANIFEST_NAME + ".partial")
+    partial.write_text(json.dumps(manifest, indent=1, allow_nan=False) + "\n")
+    os.replace(partial, folder / MANIFEST_NAME)
+    say(f"wrote {folder / MANIFEST_NAME} ({len(functions)} functions, CasADi {ca.__version__})")
+    return manifest
+
+
+# -- reading -----------------------------------------------------------------
+
+
+def read_manifest(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read ``manifest.json`` (or the one in a folder) with clear errors."""
+    file = Path(path)
+    if file.is_dir():
+        file = file / MANIFEST_NAME
+    if not file.is_file():
+        raise ExportError(f"no manifest {file}: export the functions first (python -m airspring.export)")
+    try:
+        manifest = json.loads(file.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ExportError(f"manifest {file} is not valid JSON: {error}") from error
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT or not isinstance(manifest.get("functions"), dict):
+        raise ExportError(f"{file} is not an airspring export manifest (format {FORMAT!r} with a 'functions' table)")
+    manifest["_path"] = str(file)
+    return manifest
+
+
+def _entry(manifest: Mapping[str, Any], path: Path) -> tuple[str, dict]:
+    for name, entry in manifest["functions"].items():
+        if entry.get("file") == path.name:
+            return name, entry
+    listed = ", ".join(e.get("file", "?") for e in manifest["functions"].values())
+    raise ExportError(f"{path.name} is not listed in {manifest.get('_path', 'the manifest')}; listed: {listed}")
+
+
+def load_function(
+    path: str | os.PathLike[str], *, manifest: str | os.PathLike[str] | Mapping[str, Any] | None = None
+) -> ca.Function:
+    """Load an exported ``.casadi`` file, checked against its manifest.
+
+    Parameters
+    ----------
+    path : path
+        The ``.casadi`` file.
+    manifest : path, mapping or None
+        The manifest (file, folder or the dict :func:`read_manifest` returns);
+        None uses ``manifest.json`` beside the file when there is one, else
+        loads unchecked (CasADi's own errors still become :class:`ExportError`).
+
+    Raises
+    ------
+    ExportError
+        The file is missing, not listed in the manifest, written by another
+        CasADi version (both are named), changed since export (SHA-256), not a
+        CasADi function (CasADi's message, naming the file), or its inputs and
+        outputs differ from the manifest's.
+    """
+    file = Path(path)
+    if not file.is_file():
+        raise ExportError(f"no such exported function file: {file}")
+    if manifest is None and (file.parent / MANIFEST_NAME).is_file():
+        manifest = file.parent / MANIFEST_NAME
+    entry = None
+    if manifest is not None:
+        manifest = manifest if isinstance(manifest, Mapping) else read_manifest(manifest)
+        name, entry = _entry(manifest, file)
+        written = entry.get("casadi_version", manifest.get("casadi_version"))
+        if written != ca.__version__:
+            raise ExportError(
+                f"{file} was written by CasADi {written}; this is CasADi {ca.__version__}. "
+                f"Re-export with this version (python -m airspring.export) or install casadi=={written}"
+            )
+        if "sha256" in entry and _sha256(file) != entry["sha256"]:
+            raise ExportError(f"{file} is corrupt or was changed after export: its SHA-256 differs from the manifest's")
+    try:
+        function = ca.Function.load(str(file))
+    except RuntimeError as error:
+        detail = " ".join(str(error).split())
+        raise ExportError(
+            f"{file} is not a readable CasADi function (corrupt, truncated or not a .casadi file): {detail}"
+        ) from error
+    if entry is not None:
+        expected_in = [r["name"] for r in entry["inputs"]]
+        expected_out = [r["name"] for r in entry["outputs"]]
+        if function.name_in() != expected_in or function.name_out() != expected_out:
+            raise ExportError(
+                f"{file} does not match its manifest entry {name!r}: inputs {function.name_in()} outputs "
+                f"{function.name_out()}; manifest: inputs {expected_in} outputs {expected_out}"
+            )
+    return function
+
+
+def load_export(folder: str | os.PathLike[str]) -> dict[str, ca.Function]:
+    """Every function an export folder's manifest lists, loaded and checked, by name."""
+    manifest = read_manifest(folder)
+    base = Path(manifest["_path"]).parent
+    return {name: load_function(base / entry["file"], manifest=manifest) for name, entry in manifest["functions"].items()}
+
+
+# -- command line --------------------------------------------------------------
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, as for any bad input
+        self.exit(EXIT_BAD_INPUT, f"airspring.export: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="python -m airspring.export", description="Write the models, the GENSYS coefficient map, one-road "
+                     "simulators and the identification as CasADi functions, plus C code of the models.")
+    parser.add_argument("problem", nargs="?", help="problem file (TOML); default: the article's case, problems/paper.toml")
+    parser.add_argument("--out", type=Path, help="output folder (default: a new folder runs/export-<timestamp>/)")
+    parser.add_argument("--identification-horizon", type=float, default=IDENTIFICATION_HORIZON, metavar="SECONDS",
+                        help=f"horizon of the exported identification (default {IDENTIFICATION_HORIZON:g} s; 0: none)")
+    parser.add_argument("--sample-step", type=float, metavar="SECONDS",
+                        help="output step of the simulators (default: the problem's validation.sample_step)")
+    parser.add_argument("--no-c", action="store_true", help="do not generate C code")
+    return parser
+
+
+def _default_folder() -> Path:
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    folder, suffix = Path("runs") / f"export-{stamp}", 1
+    while folder.exists():
+        folder, suffix = Path("runs") / f"export-{stamp}-{suffix}", suffix + 1
+    return folder
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code."""
+    arguments = _parser().parse_args(argv)
+    try:
+        from airspring.problem_file import load_problem
+
+        problem = load_problem(arguments.problem)
+        export(
+            problem,
+            arguments.out or _default_folder(),
+            identification_horizon=arguments.identification_horizon,
+            sample_step=arguments.sample_step,
+            c_code=not arguments.no_c,
+            printer=print,
+        )
+    except AirspringError as error:
+        print(f"airspring.export: error: {' '.join(str(error).split())}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return EXIT_SUCCESS
+
+
+if __name__ == "__main__":
+    sys.exit(main())
