@@ -277,6 +277,13 @@ def summary_text(result: IdentificationResult, checks: Sequence[RoadValidation])
     lines.append(FOUR_COEFFICIENTS_NOTE)
     if result.at_bounds:
         lines.append("At a bound of the box: " + ", ".join(f"{n} ({b})" for n, b in result.at_bounds.items()) + ".")
+    static = result.diagnostics.get("static_load")
+    if static is not None:
+        lines.append(
+            f"Static load (p_i - p_atm) A_e = m_s g enforced (residual {static['condition_residual']:+.1e}): the objective is "
+            f"{static['objective_increase'] * 100:+.1f} % against the free case ({static['free_objective']:.6e} m^2, "
+            f"{'converged' if static['free_success'] else 'NOT converged: ' + static['free_status']})."
+        )
     lines.append("")
     lines.append(f"{'road':10s} {'rms error':>10s} {'NRMSE':>8s} {'max error':>10s} | {'integrator':>10s} {'NRMSE':>8s} {'max error':>10s} {'gap':>9s}")
     by_name = {c.name: c for c in checks}

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from airspring.air_spring import RESPONSE_COEFFICIENTS, build_air_quarter_car, coefficients
+from airspring.air_spring import RESPONSE_COEFFICIENTS, build_air_quarter_car, coefficients, static_load_residual
 from airspring.identification import identify
 from airspring.problem import MeasuredTarget, RoadCase
 from airspring.problem_file import load_problem
@@ -126,3 +126,19 @@ def test_a_solve_cut_short_is_not_a_success(article):
     assert result.status == "Maximum_Iterations_Exceeded"
     assert "did not converge" in result.message
     assert len(result.stages) == 1  # continuation stops at the first failed stage
+
+
+def test_static_load_mode_carries_the_body_and_reports_the_cost(article):
+    problem = article.with_options(horizon=4.0, static_load=True)
+    result = identify(problem)
+    assert result.success, result.message
+    # The condition is an equality of the NLP, met to Ipopt's tolerance; relative to the load.
+    residual = static_load_residual(result.design, article.constants, article.passive_parameters["sprung_mass"])
+    assert abs(residual) < 1e-9
+    comparison = result.diagnostics["static_load"]
+    assert comparison["free_success"]
+    # The free optimum is feasible for nothing worse: imposing a constraint cannot help.
+    assert comparison["objective_increase"] >= -1e-9
+    assert comparison["objective"] == pytest.approx(result.objective)
+    free_residual = static_load_residual(comparison["free_design"], article.constants, article.passive_parameters["sprung_mass"])
+    assert abs(free_residual) > 0.1  # the free design does not carry the body (measured: 3.7 times the load)
