@@ -46,12 +46,14 @@ _SUBMODULES = (
     "export",
 )
 
-#: The everyday API, importable from the top level: ``from airspring import identify``.
+#: The everyday API, importable from the top level: ``from airspring import load_problem``.
+#: ``identify`` and ``simulate`` are not among them: ``airspring.identify`` is the
+#: command-line module and ``airspring.simulate`` a module, and importing either
+#: binds that name on the package, so a shortcut would sometimes give the module.
+#: Import them from ``airspring.identification`` and ``airspring.simulate``.
 _SHORTCUTS = {
     "load_problem": "problem_file",
-    "identify": "identification",
     "validate_result": "validation",
-    "simulate": "simulate",
     "build_passive_quarter_car": "quarter_car",
     "build_air_quarter_car": "air_spring",
     "coefficients": "air_spring",

@@ -1,6 +1,8 @@
 """Figures like the article's Figures 6 to 9: passive against air body displacement.
 
-Drawn with matplotlib's Agg backend, so they work without a display.
+Drawn on plain ``matplotlib.figure.Figure`` objects, not through pyplot: no
+backend is chosen or changed, so they save without a display and show inline
+in a notebook, whatever backend the user has.
 """
 
 from __future__ import annotations
@@ -8,13 +10,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg", force=False)
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-
-from airspring.validation import RoadValidation  # noqa: E402
+from airspring.validation import RoadValidation
 
 __all__ = ["road_figure", "overview_figure", "save_figure"]
 
@@ -38,7 +36,8 @@ def _draw(axes_top, axes_bottom, check: RoadValidation) -> None:
 
 def road_figure(check: RoadValidation, *, converged: bool = True) -> Figure:
     """One road: both body displacements above, their difference below."""
-    figure, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(9, 5.5), gridspec_kw={"height_ratios": [2, 1]})
+    figure = Figure(figsize=(9, 5.5))
+    top, bottom = figure.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
     _draw(top, bottom, check)
     state = "" if converged else "  [NOT CONVERGED]"
     kind = "fitted" if check.fitted else "check road, not fitted"
@@ -49,7 +48,8 @@ def road_figure(check: RoadValidation, *, converged: bool = True) -> Figure:
 
 def overview_figure(checks: Sequence[RoadValidation], *, converged: bool = True) -> Figure:
     """All roads side by side (like the article's Figure 6)."""
-    figure, axes = plt.subplots(2, len(checks), sharex=True, figsize=(4.5 * len(checks), 5.5), squeeze=False, gridspec_kw={"height_ratios": [2, 1]})
+    figure = Figure(figsize=(4.5 * len(checks), 5.5))
+    axes = figure.subplots(2, len(checks), sharex=True, squeeze=False, gridspec_kw={"height_ratios": [2, 1]})
     for column, check in enumerate(checks):
         _draw(axes[0, column], axes[1, column], check)
         axes[0, column].set_title(f"{check.name}: NRMSE {check.nrmse:.3f}")
@@ -60,12 +60,11 @@ def overview_figure(checks: Sequence[RoadValidation], *, converged: bool = True)
 
 
 def save_figure(figure: Figure, path: Path) -> None:
-    """Save a PNG atomically and close the figure."""
+    """Save a PNG atomically (a temporary file, then a rename)."""
     path = Path(path)
     temporary = path.with_name(f".{path.name}.tmp.png")
     try:
         figure.savefig(temporary, dpi=110)
         temporary.replace(path)
     finally:
-        plt.close(figure)
         temporary.unlink(missing_ok=True)
