@@ -27,15 +27,8 @@ from airspring.equivalent import (
 from airspring.errors import ProblemError
 from airspring.identifiability import identifiability_report
 from airspring.problem_file import load_problem
+from reference import INTERIOR_DESIGN as TRUTH
 
-TRUTH = {
-    "initial_pressure": 4e5,
-    "bag_diameter": 0.16,
-    "bag_height": 0.4,
-    "reservoir_volume": 0.04,
-    "pipe_length": 2.5,
-    "pipe_diameter": 0.012,
-}
 #: The article optimum (20 s, three roads), rounded onto the bounds it sits at:
 #: bag diameter, bag height and pipe length at their upper bounds.
 VERTEX = {

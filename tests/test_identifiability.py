@@ -34,16 +34,8 @@ from airspring.identifiability import (
 )
 from airspring.identification import identify
 from airspring.problem_file import load_problem
+from reference import INTERIOR_DESIGN as TRUTH
 
-#: A design well inside the Table 1 box (as in test_identification.py).
-TRUTH = {
-    "initial_pressure": 4e5,
-    "bag_diameter": 0.16,
-    "bag_height": 0.4,
-    "reservoir_volume": 0.04,
-    "pipe_length": 2.5,
-    "pipe_diameter": 0.012,
-}
 
 
 @pytest.fixture(scope="module")

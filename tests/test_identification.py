@@ -20,17 +20,9 @@ from airspring.problem_file import load_problem
 from airspring.roads import Sawtooth, Sine, Square
 from airspring.simulate import simulate
 from airspring.validation import validate_result
+from reference import INTERIOR_DESIGN as TRUTH
 
 HORIZON = 3.0
-#: A design well inside the Table 1 box (none of its coordinates near a bound).
-TRUTH = {
-    "initial_pressure": 4e5,
-    "bag_diameter": 0.16,
-    "bag_height": 0.4,
-    "reservoir_volume": 0.04,
-    "pipe_length": 2.5,
-    "pipe_diameter": 0.012,
-}
 
 
 @pytest.fixture(scope="module")

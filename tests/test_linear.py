@@ -30,6 +30,7 @@ from airspring.linear import (
 from airspring.quarter_car import build_passive_quarter_car
 from airspring.roads import Sine
 from airspring.simulate import simulate
+from reference import CONSTANTS_A, VECTOR_A
 
 # model.md section 1 defaults, typed in by hand (front-left corner of Table 2).
 M_S, M_U, K_S, C_S, K_T, C_T = 365.0, 40.0, 19960.0, 1290.0, 175500.0, 14.6
@@ -50,27 +51,7 @@ def passive_parameters(zeta: float = 0.0) -> dict[str, float]:
     }
 
 
-# Vector A (model.md section 6) and its printed GENSYS coefficients.
-VECTOR_A = {
-    "initial_pressure": 5e5,
-    "bag_diameter": 0.15,
-    "bag_height": 0.2,
-    "reservoir_volume": 0.02,
-    "pipe_length": 2.0,
-    "pipe_diameter": 0.01,
-}
-CONSTANTS_A = {
-    "polytropic_index": 1.4,
-    "gas_constant": 287.05,
-    "temperature": 293.15,
-    "atmospheric_pressure": 101325.0,
-    "flow_exponent": 2.0,
-    "friction_factor": 0.03,
-    "contraction_loss": 0.5,
-    "enlargement_loss": 1.0,
-    "bend_count": 0,
-    "bend_loss": 0.3,
-}
+# Vector A's printed GENSYS coefficients (model.md section 6).
 C_Z1, C_Z2, M_AIR = 9288.42, 52561.7, 34.1244
 DAMPING = 2000.0  # c of model.md section 6 (N s/m)
 BRANCH = dict(C_z1=C_Z1, C_z2=C_Z2, M=M_AIR, damping=DAMPING)

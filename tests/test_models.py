@@ -26,27 +26,8 @@ from airspring.data import data_path
 from airspring.errors import ParameterError
 from airspring.params import load_air_spring_design
 from airspring.quarter_car import build_passive_quarter_car
+from reference import CONSTANTS_A, VECTOR_A
 
-VECTOR_A = {
-    "initial_pressure": 5e5,
-    "bag_diameter": 0.15,
-    "bag_height": 0.2,
-    "reservoir_volume": 0.02,
-    "pipe_length": 2.0,
-    "pipe_diameter": 0.01,
-}
-CONSTANTS_A = {
-    "polytropic_index": 1.4,
-    "gas_constant": 287.05,
-    "temperature": 293.15,
-    "atmospheric_pressure": 101325.0,
-    "flow_exponent": 2.0,
-    "friction_factor": 0.03,
-    "contraction_loss": 0.5,
-    "enlargement_loss": 1.0,
-    "bend_count": 0,
-    "bend_loss": 0.3,
-}
 # model.md section 6, as printed, with half a unit of the last printed digit.
 PRINTED = {
     "C_z1": (9288.42, 0.005),

@@ -21,17 +21,10 @@ from airspring.problem import MeasuredTarget, RoadCase
 from airspring.problem_file import load_problem
 from airspring.roads import Sawtooth, Square
 from airspring.simulate import simulate
+from reference import INTERIOR_DESIGN as TRUTH
 
 ROOT = Path(__file__).resolve().parents[1]
 HORIZON = 2.0
-TRUTH = {
-    "initial_pressure": 4e5,
-    "bag_diameter": 0.16,
-    "bag_height": 0.4,
-    "reservoir_volume": 0.04,
-    "pipe_length": 2.5,
-    "pipe_diameter": 0.012,
-}
 
 
 @pytest.fixture(scope="module")

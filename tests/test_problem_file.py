@@ -18,34 +18,11 @@ from airspring.problem_file import (
 )
 from airspring.roads import ROAD_KINDS
 from airspring.schema import iter_fields
+from reference import FRONT_LEFT_QUARTER, TABLE1
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = REPO / "problems" / "paper.toml"
 PAPER_TEXT = PAPER.read_text()
-
-#: Table 1 of the article, typed here independently of the library (SI, pressure absolute).
-TABLE1 = {
-    "initial_pressure": (1e5, 7e5),
-    "bag_diameter": (0.05, 0.2),
-    "bag_height": (0.1, 0.75),
-    "reservoir_volume": (0.01, 0.3),
-    "pipe_length": (1.0, 5.0),
-    "pipe_diameter": (0.003, 0.025),
-}
-
-#: Table 2, front-left corner, sprung mass M/4 (typed here independently).
-FRONT_LEFT_QUARTER = {
-    "sprung_mass": 365.0,
-    "unsprung_mass": 40.0,
-    "spring_stiffness": 19960.0,
-    "damping_coefficient": 1290.0,
-    "tyre_stiffness": 175500.0,
-    "tyre_damping_coefficient": 14.6,
-    "spring_nonlinearity": 0.1,
-    "damper_nonlinearity": 0.1,
-    "tyre_spring_nonlinearity": 0.1,
-    "tyre_damper_nonlinearity": 0.1,
-}
 
 MINIMAL = '[[roads]]\nkind = "sine"\n'
 

@@ -25,44 +25,14 @@ from airspring.errors import ParameterError
 from airspring.quarter_car import build_passive_quarter_car
 from airspring.roads import CsvRoad, ISO8608Road, Sawtooth, Sine, Square
 from airspring.simulate import Trajectory, simulate
+from reference import CONSTANTS_A, VECTOR_A
+from reference import FRONT_LEFT_QUARTER as PASSIVE
 
 HORIZON = 2.0  # s: four half periods of the 1 Hz square, two sawtooth drops
 TIMES = np.linspace(0.0, HORIZON, 401)  # every 5 ms; hits the jump times 0.5, 1.0, 1.5 exactly
 AMPLITUDE = 0.1  # m, the article's
 REFERENCE_TOLERANCES = {"rtol": 1e-10, "atol": 1e-12}
 
-PASSIVE = {
-    "sprung_mass": 365.0,
-    "unsprung_mass": 40.0,
-    "spring_stiffness": 19960.0,
-    "damping_coefficient": 1290.0,
-    "tyre_stiffness": 175500.0,
-    "tyre_damping_coefficient": 14.6,
-    "spring_nonlinearity": 0.1,
-    "damper_nonlinearity": 0.1,
-    "tyre_spring_nonlinearity": 0.1,
-    "tyre_damper_nonlinearity": 0.1,
-}
-VECTOR_A = {
-    "initial_pressure": 5e5,
-    "bag_diameter": 0.15,
-    "bag_height": 0.2,
-    "reservoir_volume": 0.02,
-    "pipe_length": 2.0,
-    "pipe_diameter": 0.01,
-}
-CONSTANTS_A = {
-    "polytropic_index": 1.4,
-    "gas_constant": 287.05,
-    "temperature": 293.15,
-    "atmospheric_pressure": 101325.0,
-    "flow_exponent": 2.0,
-    "friction_factor": 0.03,
-    "contraction_loss": 0.5,
-    "enlargement_loss": 1.0,
-    "bend_count": 0,
-    "bend_loss": 0.3,
-}
 AIR = {
     **VECTOR_A,
     **{
