@@ -30,6 +30,7 @@ EXPECTED = {
     "01_article_reproduced.ipynb",
     "02_model_tour.ipynb",
     "03_identifiability_and_equivalent_designs.ipynb",
+    "04_reuse_exported_functions.ipynb",
 }
 
 
