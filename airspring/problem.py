@@ -169,7 +169,7 @@ class Problem:
     title: str = ""
     static_load: bool = False
     multistart: Mapping[str, Any] = field(
-        default_factory=lambda: {"horizon": 4.0, "intervals_per_second": 20.0, "max_iter": 300, "refine": 3}
+        default_factory=lambda: {"horizon": 4.0, "intervals_per_second": 20.0, "max_iter": 150, "refine": 3}
     )
 
     def __post_init__(self) -> None:

@@ -183,7 +183,7 @@ MULTISTART_SECTION = Section(
     (
         Field("horizon", "s", "Each exploring start fits the first seconds of every road (0: the whole horizon).", default=4.0, minimum=0.0, maximum=3600.0),
         Field("intervals_per_second", "1/s", "Mesh of each exploring start (coarser than the final mesh: cheap).", default=20.0, minimum=1.0, maximum=2000.0),
-        Field("max_iter", "", "Ipopt iterations allowed to each exploring start.", kind=int, default=300, minimum=1, maximum=100000),
+        Field("max_iter", "", "Ipopt iterations allowed to each exploring start.", kind=int, default=150, minimum=1, maximum=100000),
         Field("refine", "", "How many of the best distinct optima are refined on the final mesh.", kind=int, default=3, minimum=1, maximum=100),
     ),
 )

@@ -15,7 +15,8 @@ import os
 import statistics
 import time
 
-from airspring import identify, load_problem
+from airspring import load_problem
+from airspring.identification import identify
 from airspring.multistart import multistart
 
 
