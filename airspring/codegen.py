@@ -50,7 +50,7 @@ from airspring.problem import Problem
 from airspring.quarter_car import PASSIVE_PARAMETERS, build_passive_quarter_car
 from airspring.roads import Road
 from airspring.simulate import DEFAULT_TOLERANCES
-from airspring.transcription import Transcription
+from airspring.transcription import Transcription, road_mean_square
 
 __all__ = [
     "Exported",
@@ -520,17 +520,11 @@ class _Level:
             lower += [ca.vec(ca.horzcat(fixed, -free)), -others]
             upper += [ca.vec(ca.horzcat(fixed, free)), others]
             z_points = scale[body] * ca.vertcat(start[body, :], ca.reshape(points[body, :], degree, n))
+            target = None
             if data.target_points is not None:
                 target = ca.MX.sym(f"{label}_target", degree + 1, n)
                 targets.append(target)
-                error = z_points - target
-                gram = ca.DM(data.mesh.scheme.gram)
-                integral = ca.dot(ca.DM(data.mesh.length), ca.sum1(error * ca.mtimes(gram, error)).T)
-                mean_squares.append(integral / problem.horizon)
-            else:
-                matrix, values, weights = data.samples
-                error = ca.mtimes(matrix, ca.vec(z_points)) - ca.DM(values)
-                mean_squares.append(ca.dot(ca.DM(weights) * error, error))
+            mean_squares.append(road_mean_square(z_points, data, problem.horizon, target))
         if getattr(problem, "static_load", False):  # (p_i - p_atm) A_e = m_s g, as Transcription adds it
             from airspring.air_spring import static_load_residual
 

@@ -34,7 +34,7 @@ from airspring.collocation import CollocationTrajectory, Mesh, interval_function
 from airspring.model import Model
 from airspring.problem import Problem, RoadCase
 
-__all__ = ["Transcription", "problem_mesh", "wheel_kicks"]
+__all__ = ["Transcription", "problem_mesh", "wheel_kicks", "road_mean_square"]
 
 
 @dataclass(eq=False)
@@ -121,6 +121,24 @@ def _prepare_road(
     return _RoadData(case, mesh, inputs, initial_state, None, None, samples, mean_square, kicks)
 
 
+def road_mean_square(z_points: ca.MX, data: _RoadData, horizon: float, target: Any = None) -> ca.MX:
+    """``(1/T) int (target - z_air)^2 dt`` on one road, from the air car's body
+    displacement at every point (``(d + 1, N)``).
+
+    Against a target at every point (the passive car, or ``target`` when given as a
+    symbol) the squared difference of the two collocation polynomials is integrated
+    exactly by the Gram matrix; against measured samples, by trapezoidal weights.
+    """
+    if data.target_points is not None:
+        error = z_points - (ca.DM(data.target_points) if target is None else target)
+        gram = ca.DM(data.mesh.scheme.gram)
+        integral = ca.dot(ca.DM(data.mesh.length), ca.sum1(error * ca.mtimes(gram, error)).T)
+        return integral / horizon
+    matrix, values, weights = data.samples
+    error = ca.mtimes(matrix, ca.vec(z_points)) - ca.DM(values)
+    return ca.dot(ca.DM(weights) * error, error)
+
+
 class Transcription:
     """The NLP of a problem on one mesh, started from a given design.
 
@@ -205,15 +223,7 @@ class Transcription:
                 np.ones(carried.numel()),
             ]
             z_points = scale[body] * ca.vertcat(start[body, :], ca.reshape(points[body, :], degree, n))
-            if data.target_points is not None:
-                error = z_points - ca.DM(data.target_points)
-                gram = ca.DM(data.mesh.scheme.gram)
-                integral = ca.dot(ca.DM(data.mesh.length), ca.sum1(error * ca.mtimes(gram, error)).T)
-                mean_squares.append(integral / problem.horizon)
-            else:
-                matrix, values, weights = data.samples
-                error = ca.mtimes(matrix, ca.vec(z_points)) - ca.DM(values)
-                mean_squares.append(ca.dot(ca.DM(weights) * error, error))
+            mean_squares.append(road_mean_square(z_points, data, problem.horizon))
             self.blocks.append((offset, n))
             offset += n_x * n * (degree + 1) + carried.numel()
 
