@@ -57,6 +57,14 @@ class MeshSettings:
         minimum=0.0,
         maximum=2000.0,
     )
+    smooth_intervals_per_second: float = _setting(
+        20.0,
+        "1/s",
+        "Mesh intervals per second on a road without jumps (sine, ISO 8608, CSV), if fewer than "
+        "intervals_per_second (0: the same): its response is smooth (docs/performance.md).",
+        minimum=0.0,
+        maximum=2000.0,
+    )
     grading: float = _setting(
         1.0, "", "Geometric growth of intervals after each road jump (1: uniform).", minimum=1.0, maximum=10.0
     )
@@ -83,6 +91,9 @@ class SmoothingSettings:
 #: at it, not past it.
 FIXED_IPOPT_OPTIONS: dict[str, Any] = {"linear_solver": "mumps", "bound_relax_factor": 0.0}
 
+#: Solver settings that are airspring's, not Ipopt's.
+_NOT_IPOPT = ("hessian", "hessian_regularisation", "gauss_newton_max_iter")
+
 
 @dataclass(frozen=True)
 class SolverSettings:
@@ -90,20 +101,50 @@ class SolverSettings:
 
     max_iter: int = _setting(500, "", "Largest number of Ipopt iterations per solve.", minimum=1, maximum=100000)
     tol: float = _setting(
-        1e-8, "", "Ipopt's convergence tolerance.", minimum=1e-14, maximum=1.0, exclusive_minimum=True
+        1e-7,
+        "",
+        "Ipopt's convergence tolerance (1e-7: finer than the collocation's own error in the objective, ~1e-4 relative).",
+        minimum=1e-14,
+        maximum=1.0,
+        exclusive_minimum=True,
     )
     acceptable_tol: float = _setting(1e-6, "", "Ipopt's acceptable tolerance.", minimum=1e-14, maximum=1.0)
     mu_strategy: str = _setting("adaptive", "", "Barrier parameter update.", choices=("adaptive", "monotone"))
     mumps_scaling: int = _setting(0, "", "MUMPS scaling option (0: off; model.md section 7).", minimum=-2, maximum=77)
     mumps_permuting_scaling: int = _setting(0, "", "MUMPS permuting scaling (0: off).", minimum=0, maximum=7)
-    mumps_pivot_order: int = _setting(2, "", "MUMPS pivot order (2: AMF).", minimum=0, maximum=7)
+    mumps_pivot_order: int = _setting(
+        6, "", "MUMPS pivot order (6: QAMD, twice as fast as AMF here; docs/performance.md).", minimum=0, maximum=7
+    )
     nlp_scaling_method: str = _setting(
         "none", "", "Ipopt's own NLP scaling (the NLP is scaled by construction).", choices=("none", "gradient-based")
     )
+    hessian: str = _setting(
+        "gauss-newton",
+        "",
+        "Hessian of the Lagrangian: the objective's (Gauss-Newton, constraint curvature dropped; positive "
+        "semidefinite) or the exact one (docs/performance.md).",
+        choices=("gauss-newton", "exact"),
+    )
+    gauss_newton_max_iter: int = _setting(
+        100,
+        "",
+        "Iterations allowed to a Gauss-Newton solve before it is done again with the exact Hessian.",
+        minimum=1,
+        maximum=100000,
+    )
+    hessian_regularisation: float = _setting(
+        1e-6,
+        "",
+        "With Gauss-Newton: added to the Hessian on the scaled design, times the objective of a zero response, "
+        "for the directions the response does not see.",
+        minimum=0.0,
+        maximum=1.0,
+    )
 
     def ipopt_options(self) -> dict[str, Any]:
-        """The options passed to Ipopt: these settings and :data:`FIXED_IPOPT_OPTIONS`."""
-        return {**dataclasses.asdict(self), **FIXED_IPOPT_OPTIONS}
+        """The options passed to Ipopt: these settings (but the Hessian's) and :data:`FIXED_IPOPT_OPTIONS`."""
+        own = {k: v for k, v in dataclasses.asdict(self).items() if k not in _NOT_IPOPT}
+        return {**own, **FIXED_IPOPT_OPTIONS}
 
 
 @dataclass(frozen=True)

@@ -58,6 +58,11 @@ initial = 0.05
 initial = 3.0
 [design.pipe_diameter]
 initial = 0.01
+# A coarse first solve and two widths, so that the export's continuation is exercised.
+[mesh]
+coarse_intervals_per_second = 20.0
+[smoothing]
+eps = [1e-2, 1e-3]
 """
 #: model.md section 6, vector A (with f = 0.03)
 DESIGN_A = {

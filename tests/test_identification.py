@@ -41,7 +41,8 @@ def synthetic_cases(problem, *, noise: float = 0.0, seed: int = 7) -> tuple[Road
 
 
 def short(problem, cases, **mesh):
-    return problem.with_options(roads=cases, horizon=HORIZON, checks=(), mesh=mesh)
+    # Every road on the given mesh (the sine too: smooth_intervals_per_second 0).
+    return problem.with_options(roads=cases, horizon=HORIZON, checks=(), mesh={"smooth_intervals_per_second": 0.0, **mesh})
 
 
 def test_synthetic_truth_is_recovered(article):
@@ -115,7 +116,11 @@ def test_a_solve_cut_short_is_not_a_success(article):
     assert not result.success
     assert result.status == "Maximum_Iterations_Exceeded"
     assert "did not converge" in result.message
-    assert len(result.stages) == 1  # continuation stops at the first failed stage
+    # Continuation stops at the first failed width; there the Gauss-Newton solve failed and
+    # the exact-Hessian retry (capped alike) failed too, both recorded.
+    assert [stage["eps"] for stage in result.stages] == [problem.smoothing.eps[0]] * 2
+    assert [stage["hessian"] for stage in result.stages] == ["gauss-newton", "exact"]
+    assert not any(stage["success"] for stage in result.stages)
 
 
 def test_static_load_mode_carries_the_body_and_reports_the_cost(article):

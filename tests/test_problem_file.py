@@ -90,7 +90,7 @@ def test_paper_default_and_path_agree():
     assert by_default.passive_parameters == by_path.passive_parameters
     assert dict(by_default.design.initial) == dict(by_path.design.initial)
     assert by_default.mesh == by_path.mesh
-    assert by_default.eps_schedule == by_path.eps_schedule == (1e-2, 1e-3)
+    assert by_default.eps_schedule == by_path.eps_schedule == (1e-3,)
     assert Path(by_default.source).name == "paper.toml"
 
 

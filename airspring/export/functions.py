@@ -34,7 +34,7 @@ import numpy as np
 
 from airspring.analysis.simulation import RoadShape, simulator_function
 from airspring.errors import ProblemError
-from airspring.fit.identification import WARM_START_OPTIONS, continuation, ipopt_options, models
+from airspring.fit.identification import WARM_START_OPTIONS, continuation, models, solver_options
 from airspring.fit.transcription import Transcription
 from airspring.physics.gensys import build_air_quarter_car, coefficient_expressions, coefficient_function
 from airspring.physics.quarter_car import build_passive_quarter_car
@@ -270,7 +270,7 @@ def identification_function(problem: Problem, *, name: str = "identify") -> tupl
         residuals.append(start["residual"])
         infeasibilities.append(ca.norm_inf(level.constraint_function(start["x0"], start["p"])))
         bounds = {"lbx": start["lbx"], "ubx": start["ubx"], "lbg": 0, "ubg": 0}
-        options = {"ipopt": ipopt_options(problem, level), "print_time": False, "error_on_fail": True}
+        options = solver_options(problem, level, error_on_fail=True)
         label = f"{name}_{stage.label}"
         solution = ca.nlpsol(f"{label}_ipopt", "ipopt", level.nlp, options)(x0=start["x0"], p=start["p"], **bounds)
         if len(stage.widths) > 1:

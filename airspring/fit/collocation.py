@@ -335,10 +335,12 @@ def _interval_solver(model: Model, scheme: CollocationScheme, tolerance: float) 
     eps = ca.MX.sym("eps")
     arguments = ca.vertcat(x0, h, u, p, eps)
     residual, _ = step(x0, ca.reshape(unknown, n_x, degree), h, ca.reshape(u, n_u, degree), p, eps, ca.DM.ones(n_x))
-    equations = ca.Function("equations", [unknown, arguments], [ca.vec(residual)])
+    # Expanded to SX: the Newton iterations then run on a flat expression graph,
+    # about 3x faster than on the MX graph of the mapped right-hand side.
+    equations = ca.Function("equations", [unknown, arguments], [ca.vec(residual)]).expand()
     solver = ca.rootfinder(f"{model.name}_newton", "newton", equations,
                            {"abstol": tolerance, "max_iter": 50, "error_on_fail": False})
-    norm = ca.Function("residual_norm", [unknown, arguments], [ca.norm_inf(ca.vec(residual))])
+    norm = ca.Function("residual_norm", [unknown, arguments], [ca.norm_inf(ca.vec(residual))]).expand()
     end = ca.Function("end", [x0, unknown], [ca.mtimes(ca.horzcat(x0, ca.reshape(unknown, n_x, degree)), ca.DM(scheme.end))])
     return solver, norm, end
 

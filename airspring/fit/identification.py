@@ -33,7 +33,17 @@ from airspring.physics.quarter_car import build_passive_quarter_car
 from airspring.problem.problem import Problem
 from airspring.registry import DESIGN_PARAMETERS
 
-__all__ = ["identify", "IdentificationResult", "RoadFit", "Stage", "continuation", "ipopt_options", "models", "WARM_START_OPTIONS"]
+__all__ = [
+    "identify",
+    "IdentificationResult",
+    "RoadFit",
+    "Stage",
+    "continuation",
+    "ipopt_options",
+    "solver_options",
+    "models",
+    "WARM_START_OPTIONS",
+]
 
 WARM_START_OPTIONS: dict[str, Any] = {
     "warm_start_init_point": "yes",
@@ -169,6 +179,15 @@ def ipopt_options(problem: Problem, transcription: Transcription) -> dict[str, A
     }
 
 
+def solver_options(problem: Problem, transcription: Transcription, **extra: Any) -> dict[str, Any]:
+    """``casadi.nlpsol``'s options: Ipopt's and, by default, the Gauss-Newton Hessian
+    (:meth:`Transcription.gauss_newton`). Shared by :func:`identify` and the export."""
+    options: dict[str, Any] = {"ipopt": ipopt_options(problem, transcription), "print_time": False, **extra}
+    if problem.solver.hessian == "gauss-newton":
+        options["hess_lag"] = transcription.gauss_newton(problem.solver.hessian_regularisation)
+    return options
+
+
 def models(problem: Problem) -> tuple[Model, Model]:
     """The passive car (exact: its target is marched, never smoothed) and the air car the NLP
     collocates (smooth, in the coefficient parametrisation)."""
@@ -270,35 +289,75 @@ def _solve_level(
     problem: Problem, stage: Stage, design: dict[str, float], cars: tuple[Model, Model],
     printer: Callable[[str], None] | None, label: str, clock: dict[str, float],
 ) -> _Level:
-    """Build the level's NLP at ``design`` and solve it at every width in turn, warm-started."""
+    """Build the level's NLP at ``design`` and solve it at every width in turn, warm-started.
+
+    With the Gauss-Newton Hessian a solve that does not converge within
+    ``solver.gauss_newton_max_iter`` is done again from the same point with the
+    exact Hessian (the Gauss-Newton step ignores the curvature of the collocation
+    equations and can be accepted far outside the region where it models them:
+    docs/performance.md); both attempts are kept in the record.
+    """
     tick = time.perf_counter()
     transcription = Transcription(problem, intervals_per_second=stage.intervals_per_second, passive_model=cars[0],
                                   air_model=cars[1])
     start = transcription.start(design, eps=stage.widths[0])
     progress = _Progress(transcription.n_x_nlp, transcription.n_g, transcription.lbg, transcription.ubg, printer)
-    base = {"ipopt": ipopt_options(problem, transcription), "print_time": False, "iteration_callback": progress}
-    cold = ca.nlpsol("airspring_identification", "ipopt", transcription.nlp, base)
+    solvers = _Solvers(problem, transcription, progress)
+    solvers.get(problem.solver.hessian, warm=False)  # made here, so that its cost counts as build
     start["initial_infeasibility"] = transcription.infeasibility(start["x0"], start["p"])
     clock["build"] += time.perf_counter() - tick
     bounds = {"lbx": start["lbx"], "ubx": start["ubx"], "lbg": transcription.lbg, "ubg": transcription.ubg}
-    stages, solution, warm = [], None, None
+    stages, solution = [], None
     for index, width in enumerate(stage.widths):
-        progress.stage = f"{label}{stage.label} {stage.intervals_per_second:g}/s eps={width:.0e}"
-        tick = time.perf_counter()
         p = np.concatenate([[width], start["fixed"]])
         if index == 0:
-            solution, solver = cold(x0=start["x0"], p=p, **bounds), cold
+            point = {"x0": start["x0"]}
         else:
-            if warm is None:
-                warm = ca.nlpsol("airspring_identification_warm", "ipopt", transcription.nlp,
-                                 {**base, "ipopt": {**base["ipopt"], **WARM_START_OPTIONS}})
-            solution, solver = warm(x0=solution["x"], lam_x0=solution["lam_x"], lam_g0=solution["lam_g"], p=p, **bounds), warm
-        seconds = time.perf_counter() - tick
-        clock["solve"] += seconds
-        stages.append(_stage_record(progress.stage, width, stage.intervals_per_second, solver.stats(), solution, seconds))
+            point = {"x0": solution["x"], "lam_x0": solution["lam_x"], "lam_g0": solution["lam_g"]}
+        for hessian in solvers.attempts():
+            name = f"{label}{stage.label} {stage.intervals_per_second:g}/s eps={width:.0e}"
+            progress.stage = name if hessian == problem.solver.hessian else f"{name} exact"
+            tick = time.perf_counter()
+            solver = solvers.get(hessian, warm=index > 0)
+            clock["build"] += time.perf_counter() - tick
+            tick = time.perf_counter()
+            solution = solver(**point, p=p, **bounds)
+            seconds = time.perf_counter() - tick
+            clock["solve"] += seconds
+            record = _stage_record(progress.stage, width, stage.intervals_per_second, solver.stats(), solution, seconds)
+            stages.append({**record, "hessian": hessian})
+            if record["success"]:
+                break
         if not stages[-1]["success"]:
             break
     return _Level(transcription, start, solution, stages, progress.records)
+
+
+class _Solvers:
+    """Ipopt solvers of one transcription, made when first needed: per Hessian, cold and warm."""
+
+    def __init__(self, problem: Problem, transcription: Transcription, progress: _Progress) -> None:
+        self.problem, self.transcription, self.progress = problem, transcription, progress
+        self.made: dict[tuple[str, bool], Any] = {}
+
+    def attempts(self) -> tuple[str, ...]:
+        """The Hessians tried in turn: the problem's, then the exact one if that was Gauss-Newton."""
+        return ("gauss-newton", "exact") if self.problem.solver.hessian == "gauss-newton" else ("exact",)
+
+    def get(self, hessian: str, *, warm: bool) -> Any:
+        key = (hessian, warm)
+        if key not in self.made:
+            problem = self.problem
+            if hessian != problem.solver.hessian:
+                problem = problem.with_options(solver={"hessian": hessian})
+            options = solver_options(problem, self.transcription, iteration_callback=self.progress)
+            if hessian == "gauss-newton":
+                options["ipopt"]["max_iter"] = min(problem.solver.max_iter, problem.solver.gauss_newton_max_iter)
+            if warm:
+                options["ipopt"] = {**options["ipopt"], **WARM_START_OPTIONS}
+            self.made[key] = ca.nlpsol(f"airspring_identification_{hessian.replace('-', '_')}", "ipopt",
+                                       self.transcription.nlp, options)
+        return self.made[key]
 
 
 def _road_fits(problem: Problem, transcription: Transcription, x: np.ndarray, p: np.ndarray) -> tuple[RoadFit, ...]:
@@ -354,12 +413,16 @@ def _identify_once(
     theta_value, design = transcription.design_of(final)
     last = stages[-1]
     planned = sum(len(s.widths) for s in plan)
-    success = last["success"] and len(stages) == planned
+    solved = sum(s["success"] for s in stages)  # a failed Gauss-Newton attempt redone exactly counts once
+    success = last["success"] and solved == planned
     iterations = sum(s["iterations"] for s in stages)
     if success:
-        message = f"Ipopt converged ({last['status']}) in {iterations} iterations over {len(stages)} continuation stages"
+        message = f"Ipopt converged ({last['status']}) in {iterations} iterations over {planned} continuation stages"
+        redone = [s["stage"] for s in stages if not s["success"]]
+        if redone:
+            message += f" (Gauss-Newton did not converge in {', '.join(redone)}: redone with the exact Hessian)"
     else:
-        message = f"Ipopt did not converge: {last['status']} in stage '{last['stage']}' ({len(stages)} of {planned})"
+        message = f"Ipopt did not converge: {last['status']} in stage '{last['stage']}' ({solved} of {planned} solved)"
     p = np.concatenate([[last["eps"]], level.start["fixed"]])
     return IdentificationResult(
         success=success,

@@ -85,7 +85,13 @@ def _sample_matrix(mesh: Mesh, times: np.ndarray) -> ca.DM:
 
 
 def problem_mesh(problem: Problem, road: Any, intervals_per_second: float) -> Mesh:
-    """The mesh of one road with the problem's scheme, degree and grading."""
+    """The mesh of one road with the problem's scheme, degree and grading.
+
+    A road without jumps gets at most ``mesh.smooth_intervals_per_second``.
+    """
+    smooth = problem.mesh.smooth_intervals_per_second
+    if smooth > 0 and not road.jumps(0.0, problem.horizon):
+        intervals_per_second = min(intervals_per_second, smooth)
     return make_mesh(
         road,
         problem.horizon,
@@ -231,6 +237,29 @@ class Transcription:
         self.constraint_function = ca.Function("g", [x, parameters], [g])
         self.mean_squares = ca.Function("mean_squares", [x, parameters], [ca.vertcat(*mean_squares)])
         self.lbg = self.ubg = np.zeros(self.n_g)
+
+    def gauss_newton(self, regularisation: float) -> ca.Function:
+        """The Gauss-Newton Hessian of the Lagrangian, for Ipopt's ``hess_lag``.
+
+        The objective is a quadratic form in the body displacement at the
+        collocation points, so its Hessian is the exact Hessian of the
+        objective, ``lam_f * d2f/dx2``, constant in ``x``; the constraints'
+        curvature is dropped. Reduced to the design, it is ``2 S^T S`` with ``S``
+        the sensitivity of the response: positive semidefinite, rank 4 (the
+        response sees four coefficients), so ``regularisation * reference`` is
+        added on the six scaled design coordinates for the two directions the
+        response does not see (the bounds pin them at the article's optimum).
+        It shapes the steps only; the optimum is that of the same NLP.
+        """
+        x, p = self.nlp["x"], self.nlp["p"]
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
+        hessian = ca.hessian(self.nlp["f"], x)[0]
+        if regularisation > 0:
+            diagonal = np.zeros(self.n_x_nlp)
+            diagonal[: self.n_theta] = regularisation * self.reference
+            hessian = hessian + ca.diag(ca.DM(diagonal))
+        return ca.Function("gauss_newton", [x, p, lam_f, lam_g], [ca.triu(lam_f * hessian)],
+                           ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
 
     # -- the data-dependent numbers -------------------------------------------
 
