@@ -112,6 +112,27 @@ class RunReport:
         return EXIT_NOT_CONVERGED if self.failures else EXIT_SUCCESS
 
 
+def helper_process() -> Any:
+    """A one-process pool for the work a single run can do on the second core, or None.
+
+    Forked, so it starts in milliseconds with what this process has imported;
+    where fork is not the platform's way (Windows, macOS) the run stays in one
+    process.
+    """
+    import concurrent.futures
+    import multiprocessing
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return None
+    return concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("fork"))
+
+
+def _warm_up() -> None:
+    """Import the figure code in the helper process while the main one solves."""
+    import airspring.output.plots  # noqa: F401
+
+
 def run(
     problem: Problem,
     options: RunOptions | None = None,
@@ -119,25 +140,53 @@ def run(
     folder: Path | None = None,
     printer: Callable[[str], None] | None = None,
     progress: Callable[[int, int, float | None, int], None] | None = None,
+    write: bool = False,
 ) -> RunReport:
-    """Identify, check by the integrator, analyse, and build the ``result.json`` document.
+    """Identify, check by the integrator, analyse, build the ``result.json`` document.
+
+    A single start uses both cores: while Ipopt solves (one core), a helper
+    process simulates the passive car for the integrator check and loads the
+    figure code; then the air car's check simulations are shared between the
+    two, and with ``write`` the figures are drawn there while the CSVs are
+    written here.
 
     Parameters
     ----------
     problem : Problem
     options : RunOptions
     folder : Path, optional
-        Where a multistart keeps its finished starts (``starts/``).
+        Where a multistart keeps its finished starts (``starts/``), and where
+        ``write`` writes the outputs.
     printer : callable, optional
         Receives Ipopt's progress, one line per iteration (one start only).
     progress : callable, optional
         Receives a multistart's progress (done, total, best objective, failures).
+    write : bool
+        Write the outputs (CSVs, figures, ``result.json`` last) into ``folder``.
     """
-    from airspring.analysis.validation import validate_result
+    options = RunOptions() if options is None else options
+    helper = None if options.multistart else helper_process()
+    try:
+        report = _run(problem, options, folder, printer, progress, helper)
+        if write and report.result is not None:
+            from airspring.output.files import write_outputs
+
+            write_outputs(folder, report.result, report.checks, report.document, executor=helper)
+        return report
+    finally:
+        if helper is not None:
+            helper.shutdown(wait=False, cancel_futures=True)
+
+
+def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Callable[[str], None] | None,
+         progress: Callable[[int, int, float | None, int], None] | None, helper: Any) -> RunReport:
+    from airspring.analysis.validation import reference_simulations, validate_result
     from airspring.fit.identification import identify
     from airspring.output.document import result_document
 
-    options = RunOptions() if options is None else options
+    references = helper.submit(reference_simulations, problem) if helper is not None else None
+    if helper is not None:
+        helper.submit(_warm_up)
     report = RunReport(result=None)
     if options.multistart:
         from airspring.fit.multistart import multistart
@@ -159,7 +208,8 @@ def run(
         report.result = identify(problem, printer=printer)
     result = report.result
     clock = time.perf_counter()
-    report.checks = validate_result(result)
+    report.checks = validate_result(result, references=None if references is None else references.result(),
+                                    executor=helper)
     report.timing = {**result.timing, "validate": time.perf_counter() - clock}
     report.document = result_document(result, report.checks, report.timing)
     if result.success and (options.identifiability or report.multistart is not None):

@@ -185,15 +185,20 @@ def simulator_function(
         state = ca.vertcat(*[height if n in ("body_displacement", "wheel_displacement") else ca.MX(0) for n in model.states])
     jump_sizes = shape.jumps(road_inputs, grid[0], grid[-1])
     blocks = [state]
+    affine = _AffinePieces(model, width, options, name)
     for index, (t_a, t_b, k) in enumerate(shape.pieces(grid[0], grid[-1])):
         inside = np.nonzero((grid > t_a) & (grid <= t_b))[0]
         outputs_at = [float(grid[i]) for i in inside]
         if not outputs_at or outputs_at[-1] < t_b:
             outputs_at.append(t_b)
-        ode = model.rhs_eps(model.x, ca.vertcat(*shape.piece(t, k)), model.p, width)
-        dae = {"x": model.x, "p": p_symbols, "t": t, "ode": ode}
-        integrator = ca.integrator(f"{name}_piece_{index}", "cvodes", dae, t_a, outputs_at, options)
-        values = integrator(x0=state, p=p_all)["xf"]
+        z, v = shape.piece(t, k)
+        if shape.road is not None and not shape.sine and not ca.depends_on(v, t):
+            values = affine(state, p, ca.Function("piece", [t, *shape.symbols.values()], [z, v]), road_inputs, t_a, outputs_at)
+        else:
+            ode = model.rhs_eps(model.x, ca.vertcat(z, v), model.p, width)
+            dae = {"x": model.x, "p": p_symbols, "t": t, "ode": ode}
+            integrator = ca.integrator(f"{name}_piece_{index}", "cvodes", dae, t_a, outputs_at, options)
+            values = integrator(x0=state, p=p_all)["xf"]
         state = values[:, -1]
         if t_b in jump_sizes:
             state = model.jump_function(state, jump_sizes[t_b], p)
@@ -219,6 +224,38 @@ def simulator_function(
         ["time", "road_displacement", "road_rate", "x", *model.outputs],
         {"default_in": values},
     )
+
+
+class _AffinePieces:
+    """Integrators shared by the pieces of an exact road on which the road is affine in time.
+
+    The square's and the sawtooth's pieces are ``z = z_a + v (t - t_a)``: in the
+    local time ``tau = t - t_a``, with ``z_a`` and ``v`` as integrator
+    parameters, every piece of the same length and output grid is the same
+    initial-value problem, so one CVODES integrator serves them all (two or
+    three per road instead of one per piece: building an integrator costs
+    more than integrating a piece).
+    """
+
+    def __init__(self, model: Model, width: float, options: Mapping[str, Any], name: str) -> None:
+        self.model, self.width, self.options, self.name = model, width, dict(options), name
+        self.integrators: dict[tuple, ca.Function] = {}
+
+    def _integrator(self, grid: tuple[float, ...]) -> ca.Function:
+        if grid not in self.integrators:
+            model, tau = self.model, ca.SX.sym("tau")
+            start, rate = ca.SX.sym("road_start"), ca.SX.sym("road_rate_piece")
+            ode = model.rhs_eps(model.x, ca.vertcat(start + rate * tau, rate), model.p, self.width)
+            dae = {"x": model.x, "p": ca.vertcat(model.p, start, rate), "t": tau, "ode": ode}
+            label = f"{self.name}_affine_{len(self.integrators)}"
+            self.integrators[grid] = ca.integrator(label, "cvodes", dae, 0.0, list(grid), self.options)
+        return self.integrators[grid]
+
+    def __call__(self, state: Any, p: Any, piece: ca.Function, road_inputs: Mapping[str, Any], t_a: float,
+                 outputs_at: list[float]) -> Any:
+        grid = tuple(round(t - t_a, 12) for t in outputs_at)
+        start, rate = piece(t_a, *road_inputs.values())
+        return self._integrator(grid)(x0=state, p=ca.vertcat(p, start, rate))["xf"]
 
 
 def _time_grid(times: Sequence[float] | np.ndarray | None, duration: float | None) -> np.ndarray:

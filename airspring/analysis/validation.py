@@ -15,7 +15,7 @@ Two gaps are reported per road:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,7 +27,15 @@ from airspring.numerics import sample_grid, trapezoid_mean_square
 from airspring.physics.gensys import build_air_quarter_car
 from airspring.physics.quarter_car import build_passive_quarter_car
 
-__all__ = ["RoadValidation", "validate_result", "validation_passed", "fit_metrics", "NRMSE_AGREEMENT"]
+__all__ = [
+    "RoadValidation",
+    "validate_result",
+    "reference_simulations",
+    "air_simulation",
+    "validation_passed",
+    "fit_metrics",
+    "NRMSE_AGREEMENT",
+]
 
 #: Largest relative difference allowed between the integrator's NRMSE and the collocation's.
 NRMSE_AGREEMENT = 0.02
@@ -61,26 +69,72 @@ def fit_metrics(time: np.ndarray, target: np.ndarray, response: np.ndarray) -> d
     }
 
 
-def validate_result(result: IdentificationResult) -> tuple[RoadValidation, ...]:
-    """Re-simulate the fitted roads and the check roads at the identified design."""
-    problem = result.problem
-    step = problem.validation.sample_step
-    tolerances = problem.validation.tolerances
-    times = sample_grid(problem.horizon, step)
-    passive = build_passive_quarter_car(smoothing="exact")
-    exact_air = build_air_quarter_car(problem.constants, smoothing="exact")
-    final_eps = float(result.stages[-1]["eps"])
-    smooth_air = build_air_quarter_car(problem.constants, smoothing="smooth", eps=final_eps)
-    air_parameters = {**result.design, **problem.vehicle_parameters}
-    fits = {fit.name: fit for fit in result.roads}
+def _roads(problem: Any) -> list[tuple[str, Any, Any]]:
+    """``(name, road, measured target or None)`` of every fitted road, then of every check road."""
+    return [(case.name, case.road, case.target) for case in problem.roads] + [(r.name, r, None) for r in problem.checks]
 
-    def check(name: str, road: Any, fit: Any, measured: Any) -> RoadValidation:
-        air = simulate(exact_air, air_parameters, road, times=times, tolerances=tolerances)
+
+def reference_simulations(problem: Any) -> dict[str, Trajectory]:
+    """The passive car on every road a model target is compared on (fitted roads without a
+    measured target, and the check roads), by CVODES on the exact model and road.
+
+    It does not depend on the fit, so :func:`airspring.pipeline.run` computes it
+    on the second core while Ipopt solves.
+    """
+    times = sample_grid(problem.horizon, problem.validation.sample_step)
+    passive = build_passive_quarter_car(smoothing="exact")
+    return {
+        name: simulate(passive, problem.passive_parameters, road, times=times, tolerances=problem.validation.tolerances)
+        for name, road, measured in _roads(problem)
+        if measured is None
+    }
+
+
+def air_simulation(problem: Any, design: dict[str, float], name: str, smoothing: str, eps: float) -> Trajectory:
+    """The air car at ``design`` on the road called ``name``, exact or smooth (width ``eps``)."""
+    road = {n: r for n, r, _ in _roads(problem)}[name]
+    model = build_air_quarter_car(problem.constants, smoothing=smoothing, eps=eps)
+    times = sample_grid(problem.horizon, problem.validation.sample_step)
+    return simulate(model, {**design, **problem.vehicle_parameters}, road, times=times, tolerances=problem.validation.tolerances)
+
+
+def validate_result(
+    result: IdentificationResult,
+    *,
+    references: Mapping[str, Trajectory] | None = None,
+    executor: Any = None,
+) -> tuple[RoadValidation, ...]:
+    """Re-simulate the fitted roads and the check roads at the identified design.
+
+    Parameters
+    ----------
+    result : IdentificationResult
+    references : mapping, optional
+        :func:`reference_simulations` of the result's problem, if already computed.
+    executor : concurrent.futures.Executor, optional
+        Runs half of the simulations (the rest run here), so a second core shares the work.
+    """
+    problem = result.problem
+    times = sample_grid(problem.horizon, problem.validation.sample_step)
+    final_eps = float(result.stages[-1]["eps"])
+    fits = {fit.name: fit for fit in result.roads}
+    tasks = [(name, "exact") for name, _, _ in _roads(problem)] + [(name, "smooth") for name in fits]
+    runs = {}
+    remote = {task: executor.submit(air_simulation, problem, result.design, task[0], task[1], final_eps)
+              for task in tasks[1::2]} if executor is not None else {}
+    for task in tasks:
+        if task not in remote:
+            runs[task] = air_simulation(problem, result.design, task[0], task[1], final_eps)
+    if references is None:
+        references = reference_simulations(problem)
+    runs.update({task: future.result() for task, future in remote.items()})
+
+    def check(name: str, fit: Any, measured: Any) -> RoadValidation:
+        air = runs[(name, "exact")]
         z_air = air["body_displacement"]
         passive_gap = None
         if measured is None:
-            reference = simulate(passive, problem.passive_parameters, road, times=times, tolerances=tolerances)
-            target_time, target = times, reference["body_displacement"]
+            target_time, target = times, references[name]["body_displacement"]
             response = z_air
             if fit is not None and fit.target is not None:
                 passive_gap = float(np.max(np.abs(fit.target.evaluate("body_displacement", times) - target)))
@@ -92,8 +146,7 @@ def validate_result(result: IdentificationResult) -> tuple[RoadValidation, ...]:
         gap = smoothing = None
         if fit is not None:
             gap = float(np.max(np.abs(fit.air.evaluate("body_displacement", times) - z_air)))
-            smooth = simulate(smooth_air, air_parameters, road, times=times, tolerances=tolerances)
-            smoothing = float(np.max(np.abs(smooth["body_displacement"] - z_air)))
+            smoothing = float(np.max(np.abs(runs[(name, "smooth")]["body_displacement"] - z_air)))
         return RoadValidation(
             name=name,
             fitted=fit is not None,
@@ -106,9 +159,7 @@ def validate_result(result: IdentificationResult) -> tuple[RoadValidation, ...]:
             **metrics,
         )
 
-    checks = [check(case.name, case.road, fits[case.name], case.target) for case in problem.roads]
-    checks += [check(road.name, road, None, None) for road in problem.checks]
-    return tuple(checks)
+    return tuple(check(name, fits.get(name), measured) for name, _, measured in _roads(problem))
 
 
 def validation_passed(result: IdentificationResult, checks: Sequence[RoadValidation]) -> tuple[bool, list[str]]:

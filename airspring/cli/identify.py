@@ -116,7 +116,6 @@ def main(argv: Sequence[str] | None = None, *, prog: str = "python -m airspring.
         return _fail(str(error))
     import json
 
-    from airspring.output.files import write_outputs
     from airspring.output.progress import ProgressBar
     from airspring.output.text import equivalent_text, identifiability_text, multistart_text, summary_text
     from airspring.pipeline import RunOptions, run
@@ -137,7 +136,7 @@ def main(argv: Sequence[str] | None = None, *, prog: str = "python -m airspring.
         say(f"{'stage':>10s} {'iter':>4s}  objective / inf_pr (Ipopt, one line per iteration)")
     try:
         report = run(problem, options, folder=folder, printer=say,
-                     progress=None if arguments.quiet else ProgressBar(sys.stderr))
+                     progress=None if arguments.quiet else ProgressBar(sys.stderr), write=True)
     except AirspringError as error:
         return _fail(str(error))
     if report.multistart is not None:
@@ -157,7 +156,6 @@ def main(argv: Sequence[str] | None = None, *, prog: str = "python -m airspring.
         if difference is not None:
             print("  largest body-displacement difference to the identified design: "
                   + ", ".join(f"{road} {gap:.1e} m" for road, gap in difference.items()))
-    write_outputs(folder, report.result, report.checks, report.document)
     timing = report.timing
     print(summary_text(report.result, report.checks))
     print(f"timing: build {timing['build']:.1f} s, solve {timing['solve']:.1f} s, validate {timing['validate']:.1f} s")

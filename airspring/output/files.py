@@ -15,7 +15,7 @@ from airspring.analysis.validation import RoadValidation
 from airspring.fit.identification import IdentificationResult
 from airspring.storage import write_atomic
 
-__all__ = ["write_result", "write_road_csv", "write_outputs"]
+__all__ = ["write_result", "write_road_csv", "write_figures", "write_outputs"]
 
 
 def write_result(path: Path, document: dict[str, Any]) -> None:
@@ -42,18 +42,35 @@ def write_road_csv(path: Path, result: IdentificationResult, check: RoadValidati
     write_atomic(Path(path), buffer.getvalue())
 
 
-def write_outputs(folder: Path, result: IdentificationResult, checks: Sequence[RoadValidation], document: dict[str, Any]) -> None:
-    """Every file of a run: one CSV and one figure per road, the overview, then ``result.json``.
-
-    ``result.json`` is written last, so its presence means the run's files are complete.
-    """
+def write_figures(folder: Path, checks: Sequence[RoadValidation], converged: bool) -> None:
+    """One figure per road and the overview (PNG, written atomically)."""
     from airspring.output.plots import overview_figure, road_figure, save_figure
 
-    converged = result.success
     for check in checks:
-        write_road_csv(folder / f"{check.name}.csv", result, check, converged=converged)
         save_figure(road_figure(check, converged=converged), folder / f"{check.name}.png")
     save_figure(overview_figure(checks, converged=converged), folder / "overview.png")
+
+
+def write_outputs(
+    folder: Path,
+    result: IdentificationResult,
+    checks: Sequence[RoadValidation],
+    document: dict[str, Any],
+    *,
+    executor: Any = None,
+) -> None:
+    """Every file of a run: one CSV and one figure per road, the overview, then ``result.json``.
+
+    With an ``executor`` (a process pool) the figures are drawn there while the
+    CSVs are written here. ``result.json`` is written last, so its presence
+    means the run's files are complete.
+    """
+    converged = result.success
+    figures = executor.submit(write_figures, folder, checks, converged) if executor is not None else None
+    for check in checks:
+        write_road_csv(folder / f"{check.name}.csv", result, check, converged=converged)
+    if figures is None:
+        write_figures(folder, checks, converged)
+    else:
+        figures.result()
     write_result(folder / "result.json", document)
-
-

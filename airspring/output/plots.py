@@ -10,25 +10,46 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 from matplotlib.figure import Figure
 
 from airspring.analysis.validation import RoadValidation
 
-__all__ = ["road_figure", "overview_figure", "save_figure"]
+__all__ = ["road_figure", "overview_figure", "save_figure", "envelope"]
+
+
+#: Largest number of points drawn per line: about two per pixel column of a figure.
+MAX_POINTS = 2000
+
+
+def envelope(time: np.ndarray, values: np.ndarray, max_points: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """A line thinned to about ``max_points`` points that keeps every bucket's minimum and
+    maximum, so peaks stay where they are (what a raster line of that width shows)."""
+    time, values = np.asarray(time), np.asarray(values)
+    buckets = max_points // 2
+    if time.size <= max_points:
+        return time, values
+    edges = np.linspace(0, time.size, buckets + 1).astype(int)
+    keep = [0, time.size - 1]
+    for a, b in zip(edges[:-1], edges[1:]):
+        if b > a:
+            keep += [a + int(np.argmin(values[a:b])), a + int(np.argmax(values[a:b]))]
+    index = np.unique(keep)
+    return time[index], values[index]
 
 
 def _draw(axes_top, axes_bottom, check: RoadValidation) -> None:
-    time_ms = check.time
     air = check.air
-    axes_top.plot(time_ms, check.target * 1e3, color="black", linewidth=1.2, label="passive")
-    axes_top.plot(air.time, air["body_displacement"] * 1e3, color="tab:red", linewidth=1.0, linestyle="--", label="air spring")
-    axes_top.set_ylabel("body displacement (mm)")
-    axes_top.legend(loc="upper right", fontsize=8)
+    axes_top.plot(*envelope(air.time, air.road_displacement * 1e3), color="0.6", linewidth=0.8, label="road")
+    axes_top.plot(*envelope(check.time, check.target * 1e3), color="black", linewidth=1.2, label="passive")
+    axes_top.plot(*envelope(air.time, air["body_displacement"] * 1e3), color="tab:red", linewidth=1.0, linestyle="--",
+                  label="air spring")
+    axes_top.set_ylabel("displacement (mm)")
+    # Above the axes, off the data: on the square road the last peaks reach every corner.
+    axes_top.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=3, fontsize=8, frameon=False, borderaxespad=0.2)
     axes_top.grid(alpha=0.3)
-    import numpy as np
-
     error = check.target - np.interp(check.time, air.time, air["body_displacement"])
-    axes_bottom.plot(check.time, error * 1e3, color="tab:blue", linewidth=0.8)
+    axes_bottom.plot(*envelope(check.time, error * 1e3), color="tab:blue", linewidth=0.8)
     axes_bottom.set_ylabel("error (mm)")
     axes_bottom.set_xlabel("time (s)")
     axes_bottom.grid(alpha=0.3)
@@ -37,25 +58,28 @@ def _draw(axes_top, axes_bottom, check: RoadValidation) -> None:
 def road_figure(check: RoadValidation, *, converged: bool = True) -> Figure:
     """One road: both body displacements above, their difference below."""
     figure = Figure(figsize=(9, 5.5))
+    # Fixed margins rather than tight_layout, which cost a third of the drawing time.
+    figure.subplots_adjust(left=0.09, right=0.98, top=0.88, bottom=0.09, hspace=0.08)
     top, bottom = figure.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
     _draw(top, bottom, check)
     state = "" if converged else "  [NOT CONVERGED]"
     kind = "fitted" if check.fitted else "check road, not fitted"
-    top.set_title(f"{check.name} road ({kind}): NRMSE {check.nrmse:.3f}, RMS error {check.rms_error * 1e3:.2f} mm{state}")
-    figure.tight_layout()
+    figure.suptitle(f"{check.name} road ({kind}): NRMSE {check.nrmse:.3f}, RMS error {check.rms_error * 1e3:.2f} mm{state}",
+                    x=0.09, ha="left", fontsize=10)
     return figure
 
 
 def overview_figure(checks: Sequence[RoadValidation], *, converged: bool = True) -> Figure:
     """All roads side by side (like the article's Figure 6)."""
     figure = Figure(figsize=(4.5 * len(checks), 5.5))
+    figure.subplots_adjust(left=0.2 / len(checks), right=1 - 0.04 / len(checks), top=0.86, bottom=0.09, hspace=0.08,
+                           wspace=0.35)
     axes = figure.subplots(2, len(checks), sharex=True, squeeze=False, gridspec_kw={"height_ratios": [2, 1]})
     for column, check in enumerate(checks):
         _draw(axes[0, column], axes[1, column], check)
-        axes[0, column].set_title(f"{check.name}: NRMSE {check.nrmse:.3f}")
+        axes[0, column].set_title(f"{check.name}: NRMSE {check.nrmse:.3f}", loc="left", fontsize=10)
     if not converged:
         figure.suptitle("NOT CONVERGED", color="red")
-    figure.tight_layout()
     return figure
 
 
