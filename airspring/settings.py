@@ -128,7 +128,8 @@ class SolverSettings:
     gauss_newton_max_iter: int = _setting(
         100,
         "",
-        "Iterations allowed to a Gauss-Newton solve before it is done again with the exact Hessian.",
+        "Iterations allowed to a Gauss-Newton solve (at most a third of max_iter) before it is done again with the "
+        "exact Hessian, which gets the rest of max_iter.",
         minimum=1,
         maximum=100000,
     )

@@ -298,12 +298,8 @@ def _solve_level(
     docs/performance.md); both attempts are kept in the record.
     """
     tick = time.perf_counter()
-    transcription = Transcription(problem, intervals_per_second=stage.intervals_per_second, passive_model=cars[0],
-                                  air_model=cars[1])
+    transcription, progress, solvers = _LEVELS.take(problem, stage, cars, printer)
     start = transcription.start(design, eps=stage.widths[0])
-    progress = _Progress(transcription.n_x_nlp, transcription.n_g, transcription.lbg, transcription.ubg, printer)
-    solvers = _Solvers(problem, transcription, progress)
-    solvers.get(problem.solver.hessian, warm=False)  # made here, so that its cost counts as build
     start["initial_infeasibility"] = transcription.infeasibility(start["x0"], start["p"])
     clock["build"] += time.perf_counter() - tick
     bounds = {"lbx": start["lbx"], "ubx": start["ubx"], "lbg": transcription.lbg, "ubg": transcription.ubg}
@@ -330,7 +326,61 @@ def _solve_level(
                 break
         if not stages[-1]["success"]:
             break
+    _LEVELS.give_back(problem, stage, (transcription, progress, solvers))
     return _Level(transcription, start, solution, stages, progress.records)
+
+
+class _LevelCache:
+    """The transcriptions and solvers of the last few problems, kept for the next solve.
+
+    Building a level (the transcription, its functions, Ipopt) does not depend on
+    the starting design, so a process that solves one problem from many starts
+    (a multistart worker) builds it once. Keyed by the problem's content (its
+    pickle), so a problem sent again to a worker process finds its level. An
+    entry is taken out while it is in use and given back afterwards, so two
+    threads never share a solver.
+    """
+
+    def __init__(self, size: int = 2) -> None:
+        import threading
+
+        self.size = size
+        self.entries: dict[tuple[bytes, float], tuple[Transcription, _Progress, _Solvers]] = {}
+        self.lock = threading.Lock()
+
+    @staticmethod
+    def key(problem: Problem, stage: Stage) -> tuple[bytes, float]:
+        import hashlib
+        import pickle
+
+        return hashlib.sha256(pickle.dumps(problem)).digest(), stage.intervals_per_second
+
+    def take(self, problem: Problem, stage: Stage, cars: tuple[Model, Model],
+             printer: Callable[[str], None] | None) -> tuple[Transcription, _Progress, _Solvers]:
+        """A level for ``problem`` at ``stage``: from the cache, or built (with its first solver)."""
+        key = self.key(problem, stage)
+        with self.lock:
+            entry = self.entries.pop(key, None)
+        if entry is not None:
+            transcription, progress, solvers = entry
+            progress.printer, progress.records, progress.stage = printer, [], ""
+            return entry
+        transcription = Transcription(problem, intervals_per_second=stage.intervals_per_second, passive_model=cars[0],
+                                      air_model=cars[1])
+        progress = _Progress(transcription.n_x_nlp, transcription.n_g, transcription.lbg, transcription.ubg, printer)
+        solvers = _Solvers(problem, transcription, progress)
+        solvers.get(problem.solver.hessian, warm=False)  # made here, so that its cost counts as build
+        return transcription, progress, solvers
+
+    def give_back(self, problem: Problem, stage: Stage, entry: tuple[Transcription, _Progress, _Solvers]) -> None:
+        with self.lock:
+            self.entries[self.key(problem, stage)] = entry
+            while len(self.entries) > self.size:
+                self.entries.pop(next(iter(self.entries)))
+
+    def clear(self) -> None:
+        with self.lock:
+            self.entries.clear()
 
 
 class _Solvers:
@@ -344,6 +394,12 @@ class _Solvers:
         """The Hessians tried in turn: the problem's, then the exact one if that was Gauss-Newton."""
         return ("gauss-newton", "exact") if self.problem.solver.hessian == "gauss-newton" else ("exact",)
 
+    def gauss_newton_budget(self) -> int:
+        """Iterations of a Gauss-Newton attempt: ``gauss_newton_max_iter``, at most a third of
+        ``max_iter``, so that a start that fails both ways costs ``max_iter`` in all."""
+        settings = self.problem.solver
+        return max(min(settings.gauss_newton_max_iter, settings.max_iter // 3), 1)
+
     def get(self, hessian: str, *, warm: bool) -> Any:
         key = (hessian, warm)
         if key not in self.made:
@@ -351,13 +407,19 @@ class _Solvers:
             if hessian != problem.solver.hessian:
                 problem = problem.with_options(solver={"hessian": hessian})
             options = solver_options(problem, self.transcription, iteration_callback=self.progress)
+            budget = self.gauss_newton_budget()
             if hessian == "gauss-newton":
-                options["ipopt"]["max_iter"] = min(problem.solver.max_iter, problem.solver.gauss_newton_max_iter)
+                options["ipopt"]["max_iter"] = budget
+            elif self.problem.solver.hessian == "gauss-newton":  # the retry gets what is left of max_iter
+                options["ipopt"]["max_iter"] = max(problem.solver.max_iter - budget, 1)
             if warm:
                 options["ipopt"] = {**options["ipopt"], **WARM_START_OPTIONS}
             self.made[key] = ca.nlpsol(f"airspring_identification_{hessian.replace('-', '_')}", "ipopt",
                                        self.transcription.nlp, options)
         return self.made[key]
+
+
+_LEVELS = _LevelCache()
 
 
 def _road_fits(problem: Problem, transcription: Transcription, x: np.ndarray, p: np.ndarray) -> tuple[RoadFit, ...]:
