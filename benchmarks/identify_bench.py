@@ -1,32 +1,48 @@
-"""Benchmark: the article's identification by airspring against a SciPy single-shooting baseline.
+"""Benchmark: the article's identification by airspring against two single-shooting baselines.
 
-Both sides fit the six design parameters of the air-spring quarter car to the
-passive quarter car of ``problems/paper.toml`` (sine, square and sawtooth roads,
-Table 1 box, log-scaled coordinates ``theta`` in [0, 1]) from the same initial
-guess:
+Every method fits the six design parameters of the air-spring quarter car to the
+passive quarter car of the problem (default ``problems/paper.toml``: sine, square
+and sawtooth roads, Table 1 box, log-scaled coordinates ``theta`` in [0, 1]) from
+the problem's initial design, in one process run:
 
 * **airspring**: ``load_problem`` -> ``identify`` (collocation + Ipopt) ->
-  ``validate_result`` (CVODES on the exact models), repeated ``--repeat`` times;
-  the median wall time is quoted.
-* **baseline**: single shooting. ``scipy.integrate.solve_ivp`` (LSODA) integrates
-  the exact air car on the exact roads for every trial design and
-  ``scipy.optimize.least_squares`` (``trf``, 2-point finite-difference
-  Jacobian, bounds (0, 1)) minimises the residual vector
-  ``r_i = sqrt(w_r q_i) (z_passive - z_air)(t_i)`` on a uniform 1 ms grid, with
-  ``q_i`` the trapezoid weights over ``T``, so ``||r||^2`` is the objective
-  ``J = sum_r w_r (1/T) int (z_passive - z_air)^2 dt`` (m^2).
+  ``validate_result`` (CVODES on the exact models), ``--repeat`` times. Build and
+  solve are ``result.timing``'s; validation is timed here. Medians are quoted.
+* **shooting** (``benchmarks/shooting.py``, imported, not edited): the expert
+  single shooting, CVODES (Adams) with forward sensitivities, Gauss-Newton
+  Hessian, Ipopt; ``--shooting-repeat`` times (default 1), its own ``seconds``
+  (setup, solve, total), median. It reads the article's case itself, so it is
+  run only on ``problems/paper.toml`` (at the benchmark's horizon).
+* **scipy** (``--scipy``, off: ~10 min here): single shooting by
+  ``solve_ivp`` (LSODA, rtol 1e-8, atol 1e-10) and ``least_squares`` (``trf``,
+  2-point finite differences with step 1e-4 in theta, bounds (0, 1)) on the
+  residual ``r_i = sqrt(w_r q_i / T) (z_passive - z_air)(t_i)`` on a 1 ms
+  trapezoid grid, so ``||r||^2`` is the objective ``J``.
 
-Both designs are then scored by the same evaluator (the baseline's residual,
-the "integrator yardstick"), so the objectives are compared on one scale.
+Each method minimises its own discretisation of ``J = sum_r w_r (1/T) int (z_p - z_a)^2 dt``
+(collocation with smoothed sign terms; a quadrature along CVODES; a 1 ms trapezoid
+along LSODA), so their own objectives are not comparable to 0.1 %. Every final
+design is therefore scored by one **yardstick** (:func:`yardstick`):
+``airspring.simulate`` with the exact models on every fitted road at the
+problem's validation tolerances (reltol 1e-10, abstol 1e-12) on the validation
+grid (1 ms), trapezoid mean squares. That is the integrator ``validate_result``
+uses, so airspring's yardstick objective must equal ``sum w_r rms_r^2`` of its
+validation (printed as a check). Objectives within 0.1 % are "the same".
 
-Right-hand sides of the baseline are written in plain Python floats: calling a
-CasADi Function from Python costs ~25 us a call, which made the integrations
-about 7x slower than the same equations in Python and would flatter airspring.
-They are checked against the package's own ``model.rhs`` (exact smoothing) at
-random points before use, so they are the package's models. LSODA rather than
-Radau: at ``rtol=1e-8, atol=1e-10`` both reproduce CVODES's objective to ~1e-7
-relative, and LSODA (Fortran, switching Adams/BDF itself, its own
-finite-difference Jacobian when stiff) was ~6x faster than SciPy's Python Radau.
+Beyond the in-process runs:
+
+* **end to end** (on; ``--no-end-to-end``): ``python -m airspring.identify
+  --out <tmp> --quiet`` as a subprocess, ``--repeat`` times: wall time from
+  start to exit (imports, identification, validation, files, figures) and peak
+  resident memory from ``os.wait4``'s rusage. It runs the problem file as it is
+  (the command line has no horizon option, so ``--horizon`` does not apply).
+* **scaling** (``--scaling``, off): airspring build + solve against the horizon
+  and against the mesh density, power laws ``wall = a x^b`` fitted on logs.
+
+Choices: wall time, not CPU time, because that is what a user waits for; the
+machine may be shared, so the load average is printed at start and end. The
+targets (airspring >= 1.5x faster than the shooting; end to end under 1 GB;
+scaling exponents <= 1.1) are reported, never asserted.
 
 Run ``python benchmarks/identify_bench.py --help`` for the options.
 """
@@ -34,41 +50,155 @@ Run ``python benchmarks/identify_bench.py --help`` for the options.
 from __future__ import annotations
 
 import argparse
-import contextlib
+import importlib
 import json
 import math
 import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Mapping, Sequence
+from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.integrate import solve_ivp
-from scipy.optimize import least_squares
 
-import airspring.fit.identification as identification_module
-from airspring.analysis.validation import validate_result
-from airspring.fit.identification import identify
-from airspring.physics.gensys import AIR_STATES, build_air_quarter_car, coefficients
-from airspring.physics.quarter_car import PASSIVE_STATES, build_passive_quarter_car
-from airspring.problem.loader import load_problem
+from airspring import build_air_quarter_car, build_passive_quarter_car, identify, load_problem, simulate, validate_result
+from airspring.numerics import sample_grid, trapezoid_mean_square
+from airspring.physics.gensys import AIR_STATES, coefficients
+from airspring.physics.quarter_car import PASSIVE_STATES
 from airspring.problem.problem import Problem
 
-SAMPLE_STEP = 1e-3  # s, grid of the integrator objective
-RTOL, ATOL = 1e-8, 1e-10  # solve_ivp tolerances
+BENCHMARKS = Path(__file__).resolve().parent
+ROOT = BENCHMARKS.parent
+ARTICLE_PROBLEM = ROOT / "problems" / "paper.toml"
+
 SAME_RTOL = 1e-3  # objectives within this relative difference count as "the same"
+SPEED_TARGET = 1.5  # airspring at least this much faster than the shooting
+MEMORY_TARGET_MB = 1024.0  # end-to-end peak RSS under 1 GB
+EXPONENT_TARGET = 1.1  # scaling exponents at or below this
+SCALING_HORIZONS = (5.0, 10.0, 20.0, 40.0)  # s
+SCALING_DENSITIES = (20.0, 40.0, 80.0)  # mesh intervals per second
+SCALING_DENSITY_HORIZON = 10.0  # s, horizon of the mesh-density series
+
+# ---------------------------------------------------------------------------
+# The yardstick: both exact cars by CVODES (airspring.simulate) on every fitted road
+# ---------------------------------------------------------------------------
+
+
+@lru_cache(maxsize=8)
+def _passive_bodies(problem: Problem) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The grid and the passive car's body displacement on each fitted road (once per problem)."""
+    times = sample_grid(problem.horizon, problem.validation.sample_step)
+    passive = build_passive_quarter_car(smoothing="exact")
+    bodies = {}
+    for case in problem.roads:
+        if case.target is not None:
+            raise ValueError(f"road {case.name}: the yardstick compares against the passive car, not measured targets")
+        run = simulate(passive, problem.passive_parameters, case.road, times=times, tolerances=problem.validation.tolerances)
+        bodies[case.name] = run["body_displacement"]
+    return times, bodies
+
+
+def yardstick(problem: Problem, design: Mapping[str, float]) -> dict[str, Any]:
+    """``J = sum_r w_r mean_trapezoid((z_passive - z_air)^2)`` (m^2) of ``design``, and the per-road RMS errors (m)."""
+    times, passive = _passive_bodies(problem)
+    air = build_air_quarter_car(problem.constants, smoothing="exact")
+    parameters = {**{k: float(v) for k, v in design.items()}, **problem.vehicle_parameters}
+    rms = {}
+    for case in problem.roads:
+        run = simulate(air, parameters, case.road, times=times, tolerances=problem.validation.tolerances)
+        rms[case.name] = math.sqrt(trapezoid_mean_square(times, passive[case.name] - run["body_displacement"]))
+    objective = sum(case.weight * rms[case.name] ** 2 for case in problem.roads)
+    return {"objective": objective, "rms": rms}
+
+
+# ---------------------------------------------------------------------------
+# airspring
+# ---------------------------------------------------------------------------
+
+
+def run_airspring(problem: Problem) -> dict[str, Any]:
+    """One run: identify (build + solve, from ``result.timing``) and validate (timed here)."""
+    result = identify(problem)
+    clock = time.perf_counter()
+    checks = validate_result(result)
+    validate_seconds = time.perf_counter() - clock
+    build, solve = result.timing["build"], result.timing["solve"]
+    weights = {case.name: case.weight for case in problem.roads}
+    calls: dict[str, int] = {}
+    for stage in result.stages:
+        for name, count in stage.get("function_calls", {}).items():
+            calls[name] = calls.get(name, 0) + count
+    return {
+        "build": build,
+        "solve": solve,
+        "validate": validate_seconds,
+        "identify": build + solve,
+        "total": build + solve + validate_seconds,
+        "success": bool(result.success),
+        "status": str(result.status),
+        "iterations": int(result.nit),
+        "objective": float(result.objective),
+        "validation_objective": sum(weights[c.name] * c.rms_error**2 for c in checks if c.fitted),
+        "nlp_calls": calls,
+        "n_variables": int(result.diagnostics["n_variables"]),
+        "design": {k: float(v) for k, v in result.design.items()},
+    }
+
+
+# ---------------------------------------------------------------------------
+# Expert single shooting (benchmarks/shooting.py)
+# ---------------------------------------------------------------------------
+
+
+def run_shooting(horizon: float) -> dict[str, Any]:
+    """One run of ``shooting.shooting_identify`` on the article's case at ``horizon``.
+
+    The case dict holds the horizon once (``case["horizon"]``; its roads hold
+    kind, amplitude, frequency and weight, no duration): the shooting cuts the
+    roads into pieces up to it.
+    """
+    if str(BENCHMARKS) not in sys.path:
+        sys.path.insert(0, str(BENCHMARKS))
+    shooting = importlib.import_module("shooting")
+    case = shooting.load_article_case(ROOT)
+    case["horizon"] = float(horizon)
+    out = shooting.shooting_identify(case)
+    seconds = out["seconds"]
+    return {
+        "setup": float(seconds["setup"]),
+        "solve": float(seconds["solve"]),
+        "total": float(seconds["total"]),
+        "success": bool(out["success"]),
+        "status": str(out["status"]),
+        "iterations": int(out["iterations"]),
+        "evaluations": int(out["evaluations"]),
+        "objective": float(out["objective"]),
+        "design": {k: float(v) for k, v in out["design"].items()},
+    }
+
+
+# ---------------------------------------------------------------------------
+# SciPy finite-difference single shooting (--scipy)
+# ---------------------------------------------------------------------------
+# Right-hand sides in plain Python floats: calling a CasADi Function from Python
+# costs ~25 us a call, which made the integrations about 7x slower than the same
+# equations in Python and would flatter airspring. They are checked against the
+# package's own ``model.rhs`` (exact smoothing) at random points before use. LSODA
+# rather than Radau: at rtol 1e-8, atol 1e-10 both reproduce CVODES's objective to
+# ~1e-7 relative, and LSODA was ~6x faster than SciPy's Python Radau.
+
+SCIPY_SAMPLE_STEP = 1e-3  # s, grid of the scipy objective
+RTOL, ATOL = 1e-8, 1e-10  # solve_ivp tolerances
 #: least_squares' finite-difference step in theta: ~sqrt of the integrator's relative
 #: error (rtol 1e-8). SciPy's default (sqrt of machine epsilon, 1.5e-8) differences
 #: integrator noise: the gradient came out wrong in sign and stopped the fit on
 #: ``xtol`` far from a minimum (4 s horizon: J = 8.9e-4 against 6.3e-4).
 DIFF_STEP = 1e-4
-NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
-
-# ---------------------------------------------------------------------------
-# The integrator yardstick: both cars by solve_ivp on the exact roads
-# ---------------------------------------------------------------------------
 
 
 def _road_piece(road: Any, t_a: float, t_b: float) -> Callable[[float], tuple[float, float]]:
@@ -147,7 +277,7 @@ def check_rhs(problem: Problem, design: Mapping[str, float], seed: int = 0) -> f
 
 
 class IntegratorObjective:
-    """``J(design)`` and its residual vector, both cars integrated by ``solve_ivp`` on the exact roads.
+    """The scipy method's ``J(design)`` and residual vector, both cars integrated by ``solve_ivp`` on the exact roads.
 
     Each road is integrated piece by piece between its jumps; at a jump the
     wheel velocity is kicked by ``c_t * jump / m_u`` (as ``airspring.analysis.simulation``).
@@ -157,9 +287,12 @@ class IntegratorObjective:
     """
 
     def __init__(self, problem: Problem, *, method: str = "LSODA", rtol: float = RTOL, atol: float = ATOL):
+        from scipy.integrate import solve_ivp  # SciPy is needed only with --scipy
+
+        self.solve_ivp = solve_ivp
         self.problem, self.method, self.rtol, self.atol = problem, method, rtol, atol
         horizon = problem.horizon
-        self.times = np.linspace(0.0, horizon, int(round(horizon / SAMPLE_STEP)) + 1)
+        self.times = np.linspace(0.0, horizon, int(round(horizon / SCIPY_SAMPLE_STEP)) + 1)
         steps = np.diff(self.times)
         trapezoid = np.concatenate([steps, [0.0]]) / 2 + np.concatenate([[0.0], steps]) / 2
         vehicle = problem.vehicle_parameters
@@ -201,7 +334,7 @@ class IntegratorObjective:
             sampled = self.times[inside]
             ends_on_grid = sampled.size > 0 and sampled[-1] == t_b
             output_times = sampled if ends_on_grid else np.append(sampled, t_b)
-            solution = solve_ivp(f, (t_a, t_b), x, method=self.method, t_eval=output_times, rtol=self.rtol, atol=self.atol)
+            solution = self.solve_ivp(f, (t_a, t_b), x, method=self.method, t_eval=output_times, rtol=self.rtol, atol=self.atol)
             if solution.status != 0:
                 raise RuntimeError(f"solve_ivp failed between t = {t_a:g} and {t_b:g} s: {solution.message}")
             z[inside] = solution.y[0, : sampled.size]
@@ -225,76 +358,11 @@ class IntegratorObjective:
         return float(residual @ residual)
 
 
-# ---------------------------------------------------------------------------
-# The two methods
-# ---------------------------------------------------------------------------
-
-
-@contextlib.contextmanager
-def recording_nlpsol() -> Iterator[list]:
-    """Keep every Ipopt solver ``identify`` creates, to read its call counters afterwards.
-
-    ``IdentificationResult.stages`` keeps Ipopt's timings but not its ``n_call_*``
-    counters, so the ``casadi`` module seen by ``airspring.fit.identification`` is
-    replaced for the duration by a proxy whose ``nlpsol`` records the solvers.
-    Nothing else changes; each solver is called once per stage, so its
-    ``stats()`` after the run are those of its stage.
-    """
-    original = identification_module.ca
-    solvers: list = []
-
-    class _Proxy:
-        def __getattr__(self, name: str) -> Any:
-            return getattr(original, name)
-
-        @staticmethod
-        def nlpsol(*args: Any, **kwargs: Any) -> Any:
-            solver = original.nlpsol(*args, **kwargs)
-            solvers.append(solver)
-            return solver
-
-    identification_module.ca = _Proxy()
-    try:
-        yield solvers
-    finally:
-        identification_module.ca = original
-
-
-def run_airspring(problem: Problem) -> dict[str, Any]:
-    """One end-to-end run: identify (build + solve) and validate, timed separately."""
-    clock = time.perf_counter()
-    with recording_nlpsol() as solvers:
-        result = identify(problem)
-    identify_seconds = time.perf_counter() - clock
-    clock = time.perf_counter()
-    checks = validate_result(result)
-    validate_seconds = time.perf_counter() - clock
-    stats = [solver.stats() for solver in solvers]
-    calls = {name: sum(int(s.get(f"n_call_{name}", 0)) for s in stats) for name in NLP_FUNCTIONS}
-    consistent = sum(int(s.get("iter_count", 0)) for s in stats) == result.nit
-    fitted = [c for c in checks if c.fitted]
-    weights = {case.name: case.weight for case in problem.roads}
-    return {
-        "result": result,
-        "build": result.timing["build"],
-        "solve": result.timing["solve"],
-        "validate": validate_seconds,
-        "wall": identify_seconds + validate_seconds,
-        "objective": result.objective,
-        "cvodes_objective": sum(weights[c.name] * c.rms_error**2 for c in fitted),
-        "iterations": result.nit,
-        "nlp_calls": calls if consistent else None,
-        "function_seconds": sum(sum(s["function_seconds"].values()) for s in result.stages),
-        "status": ("converged" if result.success else "NOT converged") + f" ({result.status})",
-        "design": dict(result.design),
-    }
-
-
 class _WallCap(Exception):
     pass
 
 
-def run_baseline(
+def run_scipy(
     problem: Problem, *, max_nfev: int, max_seconds: float, diff_step: float | None = DIFF_STEP, method: str = "LSODA"
 ) -> dict[str, Any]:
     """Single shooting: least_squares(trf, 2-point) over theta in [0, 1] from the problem's initial design.
@@ -302,6 +370,8 @@ def run_baseline(
     ``diff_step`` is least_squares' finite-difference step in theta (None: SciPy's
     default, ~1.5e-8, which is below the integrator's noise; see DIFF_STEP).
     """
+    from scipy.optimize import least_squares
+
     clock = time.perf_counter()
     objective = IntegratorObjective(problem, method=method)
     setup_seconds = time.perf_counter() - clock
@@ -323,27 +393,144 @@ def run_baseline(
                             max_nfev=max_nfev, diff_step=diff_step)
         theta, value = fit.x, 2.0 * float(fit.cost)
         nfev, njev = int(fit.nfev), int(fit.njev or 0)
-        if fit.status > 0:
-            status = f"converged (status {fit.status}: {fit.message})"
-        else:
-            status = f"stopped on max_nfev={max_nfev} (not converged)"
+        success = fit.status > 0
+        status = f"status {fit.status}: {fit.message}" if success else f"stopped on max_nfev={max_nfev}"
     except _WallCap:
-        theta, value, nfev, njev = best["theta"], best["objective"], None, None
-        status = f"stopped on wall cap {max_seconds:g} s (not converged); best point evaluated"
-    wall = time.perf_counter() - clock
-    design = {n: float(v) for n, v in space.from_unit(theta).items()}
+        theta, value, nfev, njev, success = best["theta"], best["objective"], None, None, False
+        status = f"stopped on wall cap {max_seconds:g} s; best point evaluated"
+    total = time.perf_counter() - clock
     return {
         "setup": setup_seconds,
-        "solve": wall - setup_seconds,
-        "wall": wall,
-        "objective": value,
+        "solve": total - setup_seconds,
+        "total": total,
+        "success": success,
+        "status": status,
         "iterations": njev,
         "nfev": nfev,
         "residual_calls": objective.residual_calls,
         "rhs_calls": objective.rhs_calls,
-        "status": status,
-        "design": design,
+        "objective": value,
+        "design": {n: float(v) for n, v in space.from_unit(theta).items()},
     }
+
+
+# ---------------------------------------------------------------------------
+# End to end: the command line as a subprocess
+# ---------------------------------------------------------------------------
+
+
+def run_end_to_end(problem_path: str | None, out: Path) -> dict[str, Any]:
+    """``python -m airspring.identify --out OUT --quiet [PROBLEM]``: wall time to exit and peak RSS (``os.wait4``)."""
+    command = [sys.executable, "-m", "airspring.identify", "--out", str(out), "--quiet"]
+    if problem_path is not None:
+        command.append(problem_path)  # the command line takes the problem file as its positional argument
+    with tempfile.TemporaryFile("w+") as log:
+        clock = time.perf_counter()
+        child = subprocess.Popen(command, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
+        _, status, usage = os.wait4(child.pid, 0)
+        wall = time.perf_counter() - clock
+        child.returncode = os.waitstatus_to_exitcode(status)  # reaped here: keep Popen from waiting again
+        log.seek(0)
+        tail = log.read().strip().splitlines()[-3:]
+    return {"wall": wall, "peak_rss_mb": usage.ru_maxrss / 1024.0, "exit_code": child.returncode, "tail": tail}
+
+
+# ---------------------------------------------------------------------------
+# Scaling
+# ---------------------------------------------------------------------------
+
+
+def power_law(x: Sequence[float], y: Sequence[float]) -> tuple[float, float]:
+    """``(a, b)`` of ``y = a x^b`` by least squares on ``log y = log a + b log x``."""
+    b, log_a = np.polyfit(np.log(np.asarray(x, dtype=float)), np.log(np.asarray(y, dtype=float)), 1)
+    return float(math.exp(log_a)), float(b)
+
+
+def _scaling_point(problem: Problem, x: float) -> dict[str, Any]:
+    result = identify(problem)
+    return {"x": x, "wall": result.timing["build"] + result.timing["solve"], "build": result.timing["build"],
+            "solve": result.timing["solve"], "n_variables": int(result.diagnostics["n_variables"]),
+            "iterations": int(result.nit), "success": bool(result.success)}
+
+
+def run_scaling(problem: Problem, horizons: Sequence[float], densities: Sequence[float], density_horizon: float) -> dict[str, Any]:
+    """airspring build + solve (one run each) against the horizon, then against the mesh density."""
+    series = {"horizon": [], "mesh": []}
+    for horizon in horizons:
+        series["horizon"].append(_scaling_point(problem.with_options(horizon=horizon), horizon))
+        _print_scaling_point("horizon", series["horizon"][-1], "s")
+    for density in densities:
+        variant = problem.with_options(horizon=density_horizon, mesh={"intervals_per_second": density})
+        series["mesh"].append(_scaling_point(variant, density))
+        _print_scaling_point("mesh", series["mesh"][-1], "/s")
+    fits = {}
+    for name, points in series.items():
+        if len(points) >= 2:
+            a, b = power_law([p["x"] for p in points], [p["wall"] for p in points])
+            fits[name] = {"a": a, "b": b, "at_or_below_target": b <= EXPONENT_TARGET}
+    return {"series": series, "fits": fits, "density_horizon": density_horizon}
+
+
+def _print_scaling_point(name: str, point: dict[str, Any], unit: str) -> None:
+    print(f"  scaling {name} {point['x']:g} {unit}: build + solve {point['wall']:.2f} s (build {point['build']:.2f}), "
+          f"{point['n_variables']} NLP variables, {point['iterations']} iterations"
+          f"{'' if point['success'] else ', NOT converged'}", flush=True)
+
+
+# ---------------------------------------------------------------------------
+# Reporting
+# ---------------------------------------------------------------------------
+
+
+def _median(runs: list[dict[str, Any]], keys: Sequence[str]) -> dict[str, Any]:
+    """The last run's non-time fields, with the median of each time field ``keys`` and the lists of them."""
+    summary = dict(runs[-1])
+    for key in keys:
+        values = [run[key] for run in runs]
+        summary[key] = statistics.median(values)
+        summary[f"{key}_runs"] = values
+    return summary
+
+
+def _verdict(relative: float) -> str:
+    if abs(relative) <= SAME_RTOL:
+        return "same"
+    return "better" if relative < 0 else "worse"
+
+
+def _table(rows: list[dict[str, Any]]) -> str:
+    header = ("method", "setup/build s", "solve s", "validate s", "total s", "iterations", "objective (own)",
+              "objective (yardstick)", "vs airspring", "status")
+    cells = []
+    for row in rows:
+        validate = "" if row.get("validate") is None else f"{row['validate']:.2f}"
+        iterations = "n/a" if row["iterations"] is None else str(row["iterations"])
+        relative = row["relative"]
+        versus = "-" if row["name"] == "airspring" else f"{relative:+.2e} ({_verdict(relative)})"
+        status = ("converged" if row["success"] else "NOT converged") + f" ({row['status']})"
+        cells.append((row["name"], f"{row['setup']:.2f}", f"{row['solve']:.2f}", validate, f"{row['total']:.2f}", iterations,
+                      f"{row['objective']:.6e}", f"{row['yardstick']['objective']:.6e}", versus, status))
+    widths = [max(len(h), *(len(c[i]) for c in cells)) for i, h in enumerate(header)]
+    line = lambda items: " | ".join(c.ljust(w) for c, w in zip(items, widths)).rstrip()  # noqa: E731
+    return "\n".join([line(header), "-+-".join("-" * w for w in widths), *(line(c) for c in cells)])
+
+
+def _machine(label: str) -> dict[str, Any]:
+    load = os.getloadavg()
+    print(f"machine at {label}: load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} (1, 5, 15 min), "
+          f"{os.cpu_count()} CPUs", flush=True)
+    return {"load_average": list(load), "cpu_count": os.cpu_count()}
+
+
+def _ratios(air: dict[str, Any], others: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Print and return each method's total wall over airspring's (build + solve) and (build + solve + validate)."""
+    ratios = {}
+    for name, other in others.items():
+        ratios[name] = {"over_identify": other["total"] / air["identify"], "over_identify_validate": other["total"] / air["total"]}
+        print(f"speed ratio {name} total / airspring: {ratios[name]['over_identify']:.2f}x against build + solve "
+              f"({other['total']:.2f} / {air['identify']:.2f} s), {ratios[name]['over_identify_validate']:.2f}x against "
+              f"build + solve + validate ({air['total']:.2f} s)")
+    return ratios
 
 
 # ---------------------------------------------------------------------------
@@ -353,120 +540,159 @@ def run_baseline(
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--repeat", type=int, default=3, help="airspring runs; the median wall time is quoted (default 3)")
-    parser.add_argument("--baseline-repeat", type=int, default=1, help="baseline runs (default 1: it is slow)")
-    parser.add_argument("--baseline-max-nfev", type=int, default=60, help="least_squares max_nfev (default 60)")
-    parser.add_argument("--baseline-max-seconds", type=float, default=1200.0, help="wall-time cap of one baseline run (default 1200 s)")
-    parser.add_argument("--baseline-diff-step", type=float, default=DIFF_STEP,
+    parser.add_argument("--problem", metavar="PATH", help="problem file (default: problems/paper.toml, the article's case)")
+    parser.add_argument("--horizon", type=float, help="road duration, s (default: the problem's, 20 s for the article)")
+    parser.add_argument("--repeat", type=int, default=3, help="airspring runs, and end-to-end runs; medians quoted (default 3)")
+    parser.add_argument("--shooting-repeat", type=int, default=1, help="expert shooting runs; median quoted (default 1)")
+    parser.add_argument("--no-shooting", action="store_true", help="skip the expert shooting")
+    parser.add_argument("--scipy", action="store_true", help="also run the SciPy finite-difference shooting (~10 min here)")
+    parser.add_argument("--scipy-repeat", type=int, default=1, help="SciPy runs (default 1)")
+    parser.add_argument("--scipy-max-nfev", type=int, default=60, help="least_squares max_nfev (default 60)")
+    parser.add_argument("--scipy-max-seconds", type=float, default=1200.0, help="wall-time cap of one SciPy run (default 1200 s)")
+    parser.add_argument("--scipy-diff-step", type=float, default=DIFF_STEP,
                         help=f"finite-difference step in theta (default {DIFF_STEP:g}; 0: SciPy's default)")
-    parser.add_argument("--skip-baseline", action="store_true", help="run airspring only")
-    parser.add_argument("--horizon", type=float, default=20.0, help="road duration, s (default 20, the article's)")
-    parser.add_argument("--json", metavar="PATH", help="write the numbers to this JSON file")
+    parser.add_argument("--end-to-end", action=argparse.BooleanOptionalAction, default=True,
+                        help="time python -m airspring.identify as a subprocess, with its peak memory (default on)")
+    parser.add_argument("--scaling", action="store_true", help="airspring wall time against horizon and mesh density")
+    parser.add_argument("--scaling-horizons", type=float, nargs="+", default=list(SCALING_HORIZONS), metavar="S",
+                        help=f"horizons of the scaling (default {' '.join(f'{h:g}' for h in SCALING_HORIZONS)})")
+    parser.add_argument("--scaling-densities", type=float, nargs="+", default=list(SCALING_DENSITIES), metavar="N",
+                        help=f"mesh intervals per second (default {' '.join(f'{d:g}' for d in SCALING_DENSITIES)})")
+    parser.add_argument("--scaling-density-horizon", type=float, default=SCALING_DENSITY_HORIZON, metavar="S",
+                        help=f"horizon of the mesh-density series (default {SCALING_DENSITY_HORIZON:g} s)")
+    parser.add_argument("--json", metavar="PATH", help="write every number to this JSON file")
     return parser
 
 
-def _median_run(runs: list[dict[str, Any]]) -> dict[str, Any]:
-    """The run of median wall time, with the medians of the time parts."""
-    ordered = sorted(runs, key=lambda r: r["wall"])
-    chosen = dict(ordered[(len(ordered) - 1) // 2])
-    for key in ("build", "solve", "validate", "setup", "wall"):
-        if key in chosen:
-            chosen[key] = statistics.median(r[key] for r in runs)
-    chosen["walls"] = [r["wall"] for r in runs]
-    return chosen
+def _is_article(problem_path: str | None) -> bool:
+    return problem_path is None or Path(problem_path).resolve() == ARTICLE_PROBLEM.resolve()
 
 
-def _table(air: dict[str, Any], base: dict[str, Any] | None) -> str:
-    header = ("method", "wall s", "objective (own)", "objective (yardstick)", "iterations", "model evaluations", "status")
-    calls = air["nlp_calls"]
-    evaluations = "n/a" if calls is None else "NLP " + ", ".join(f"{k[4:]} {v}" for k, v in calls.items())
-    rows = [(
-        "airspring",
-        f"{air['wall']:.2f} (build {air['build']:.2f} / solve {air['solve']:.2f} / validate {air['validate']:.2f})",
-        f"{air['objective']:.6e}",
-        f"{air['yardstick']:.6e}",
-        str(air["iterations"]),
-        evaluations,
-        air["status"],
-    )]
-    if base is not None:
-        iterations = "n/a" if base["iterations"] is None else f"{base['iterations']} (nfev {base['nfev']})"
-        rows.append((
-            "scipy baseline",
-            f"{base['wall']:.2f} (setup {base['setup']:.2f} / solve {base['solve']:.2f})",
-            f"{base['objective']:.6e}",
-            f"{base['yardstick']:.6e}",
-            iterations,
-            f"{base['residual_calls']} residuals, {base['rhs_calls']} rhs",
-            base["status"],
-        ))
-    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
-    line = lambda cells: " | ".join(c.ljust(w) for c, w in zip(cells, widths)).rstrip()  # noqa: E731
-    return "\n".join([line(header), "-+-".join("-" * w for w in widths), *(line(r) for r in rows)])
+def _section_airspring(problem: Problem, repeat: int) -> dict[str, Any]:
+    runs = []
+    for index in range(repeat):
+        runs.append(run_airspring(problem))
+        run = runs[-1]
+        print(f"  airspring run {index + 1}/{repeat}: build {run['build']:.2f} + solve {run['solve']:.2f} + validate "
+              f"{run['validate']:.2f} s, J = {run['objective']:.6e}, {run['iterations']} iterations", flush=True)
+    air = _median(runs, ("build", "solve", "validate", "identify", "total"))
+    air.update(name="airspring", setup=air["build"])
+    return air
+
+
+def _section_repeated(name: str, run: Callable[[], dict[str, Any]], repeat: int) -> dict[str, Any] | None:
+    """``repeat`` runs of a baseline, or None (with the error printed) if it fails: the other results are kept."""
+    runs = []
+    for index in range(repeat):
+        try:
+            runs.append(run())
+        except Exception as error:  # a baseline that breaks must not lose the rest of the benchmark
+            print(f"  {name} run {index + 1}/{repeat} FAILED: {type(error).__name__}: {error}", flush=True)
+            return None
+        last = runs[-1]
+        print(f"  {name} run {index + 1}/{repeat}: setup {last['setup']:.2f} + solve {last['solve']:.2f} s, "
+              f"J = {last['objective']:.6e}, {last['iterations']} iterations", flush=True)
+    summary = _median(runs, ("setup", "solve", "total"))
+    summary["name"] = name
+    return summary
+
+
+def _section_end_to_end(problem_path: str | None, repeat: int) -> dict[str, Any]:
+    runs = []
+    with tempfile.TemporaryDirectory(prefix="identify_bench_") as folder:
+        for index in range(repeat):
+            runs.append(run_end_to_end(problem_path, Path(folder) / f"run{index + 1}"))
+            run = runs[-1]
+            print(f"  end to end run {index + 1}/{repeat}: {run['wall']:.2f} s, peak RSS {run['peak_rss_mb']:.0f} MB, "
+                  f"exit code {run['exit_code']}", flush=True)
+            if run["exit_code"] != 0:
+                print("    " + "\n    ".join(run["tail"]))
+    peak = max(run["peak_rss_mb"] for run in runs)
+    summary = {"wall": statistics.median(run["wall"] for run in runs), "walls": [run["wall"] for run in runs],
+               "peak_rss_mb": peak, "under_1_gb": peak < MEMORY_TARGET_MB, "exit_codes": [run["exit_code"] for run in runs]}
+    print(f"end to end (python -m airspring.identify --quiet, the problem file's own horizon): median wall "
+          f"{summary['wall']:.2f} s, largest peak RSS {peak:.0f} MB, under 1 GB: {'yes' if summary['under_1_gb'] else 'NO'}")
+    return summary
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the benchmark, print the table; returns 0."""
+    """Run the benchmark and print its tables; returns 0."""
     arguments = _parser().parse_args(argv)
-    problem = load_problem(None)
-    if arguments.horizon != problem.horizon:
+    started = time.perf_counter()
+    summary: dict[str, Any] = {"machine_start": _machine("start")}
+    problem = load_problem(arguments.problem)
+    if arguments.horizon is not None and arguments.horizon != problem.horizon:
         problem = problem.with_options(horizon=arguments.horizon)
-    started, load = time.perf_counter(), os.getloadavg()[0]
-    print(f"airspring benchmark: {problem.title} ({problem.source}), horizon {problem.horizon:g} s", flush=True)
+    print(f"identify benchmark: {problem.title} ({problem.source}), horizon {problem.horizon:g} s", flush=True)
+    summary["problem"] = {"source": problem.source, "horizon": problem.horizon}
 
-    runs = []
-    for index in range(arguments.repeat):
-        runs.append(run_airspring(problem))
-        print(f"  airspring run {index + 1}/{arguments.repeat}: {runs[-1]['wall']:.2f} s, J = {runs[-1]['objective']:.6e}", flush=True)
-    air = _median_run(runs)
-    yardstick = IntegratorObjective(problem)
-    air["yardstick"] = yardstick(air["design"])
-    print(f"  rhs check: Python rhs vs package model.rhs, largest relative difference {check_rhs(problem, air['design']):.1e}")
+    air = _section_airspring(problem, arguments.repeat)
+    rows = [air]
+    if arguments.no_shooting:
+        pass
+    elif not _is_article(arguments.problem):
+        print("  shooting skipped: benchmarks/shooting.py solves problems/paper.toml only")
+    else:
+        shooting = _section_repeated("shooting", lambda: run_shooting(problem.horizon), arguments.shooting_repeat)
+        rows += [shooting] if shooting is not None else []
+    if arguments.scipy:
+        diff_step = arguments.scipy_diff_step or None
+        scipy_run = lambda: run_scipy(problem, max_nfev=arguments.scipy_max_nfev,  # noqa: E731
+                                      max_seconds=arguments.scipy_max_seconds, diff_step=diff_step)
+        scipy = _section_repeated("scipy", scipy_run, arguments.scipy_repeat)
+        if scipy is not None:
+            scipy["rhs_check"] = check_rhs(problem, air["design"])
+            rows.append(scipy)
 
-    base = None
-    if not arguments.skip_baseline:
-        base_runs = []
-        for index in range(arguments.baseline_repeat):
-            base_runs.append(run_baseline(problem, max_nfev=arguments.baseline_max_nfev, max_seconds=arguments.baseline_max_seconds,
-                                         diff_step=arguments.baseline_diff_step or None))
-            last = base_runs[-1]
-            print(f"  baseline run {index + 1}/{arguments.baseline_repeat}: {last['wall']:.2f} s, J = {last['objective']:.6e}",
-                  flush=True)
-        base = _median_run(base_runs)
-        base["yardstick"] = yardstick(base["design"])
+    print("  yardstick: scoring every final design ...", flush=True)
+    for row in rows:
+        row["yardstick"] = yardstick(problem, row["design"])
+        row["relative"] = (row["yardstick"]["objective"] - air["yardstick"]["objective"]) / air["yardstick"]["objective"]
+    print()
+    print(_table(rows))
+    print()
+    print("yardstick: airspring.simulate, exact models, fitted roads, reltol "
+          f"{problem.validation.reltol:g}, abstol {problem.validation.abstol:g}, grid {problem.validation.sample_step:g} s; "
+          f"'same' = within {SAME_RTOL:.1%} of airspring's")
+    for row in rows:
+        rms = ", ".join(f"{name} {value * 1e3:.4f}" for name, value in row["yardstick"]["rms"].items())
+        print(f"  {row['name']}: J = {row['yardstick']['objective']:.6e} m^2, RMS error (mm) {rms}")
+    check = (air["validation_objective"] - air["yardstick"]["objective"]) / air["yardstick"]["objective"]
+    print(f"airspring by validate_result (sum w_r rms_r^2): {air['validation_objective']:.6e} ({check:+.1e} from the yardstick)")
+    calls = ", ".join(f"{name} {count}" for name, count in air["nlp_calls"].items())
+    print(f"airspring: {air['n_variables']} NLP variables; NLP function calls {calls}")
+    if "scipy" in [row["name"] for row in rows]:
+        scipy = rows[-1]
+        print(f"scipy: nfev {scipy['nfev']}, {scipy['residual_calls']} residuals, {scipy['rhs_calls']} rhs calls; "
+              f"rhs check against model.rhs {scipy['rhs_check']:.1e}")
+
+    others = {row["name"]: row for row in rows[1:]}
+    summary["ratios"] = _ratios(air, others)
+    if "shooting" in others:
+        ratio = summary["ratios"]["shooting"]["over_identify"]
+        verdict = _verdict(others["shooting"]["relative"])
+        met = ratio >= SPEED_TARGET
+        summary["speed_target_met"] = met
+        print(f"target: airspring (build + solve) >= {SPEED_TARGET:g}x faster than the shooting: {'met' if met else 'NOT met'} "
+              f"({ratio:.2f}x; shooting objective on the yardstick: {verdict})")
+    summary["methods"] = {row["name"]: row for row in rows}
+
+    if arguments.end_to_end:
+        print()
+        summary["end_to_end"] = _section_end_to_end(arguments.problem, arguments.repeat)
+    if arguments.scaling:
+        print()
+        scaling = run_scaling(problem, arguments.scaling_horizons, arguments.scaling_densities, arguments.scaling_density_horizon)
+        for name, fit in scaling["fits"].items():
+            print(f"scaling against {name}: wall = {fit['a']:.3g} x^{fit['b']:.2f}; exponent <= {EXPONENT_TARGET:g}: "
+                  f"{'yes' if fit['at_or_below_target'] else 'NO'}")
+        summary["scaling"] = scaling
 
     print()
-    print(_table(air, base))
-    print()
-    print(f"airspring wall times: {', '.join(f'{w:.2f}' for w in air['walls'])} s (median quoted); "
-          f"target < 30 s: {'met' if air['wall'] < 30 else 'NOT met'}")
-    print(f"airspring objective by CVODES (validate_result, sum w_r rms_r^2): {air['cvodes_objective']:.6e}; "
-          f"time in NLP functions {air['function_seconds']:.2f} s of {air['solve']:.2f} s solve")
-    summary: dict[str, Any] = {"horizon": problem.horizon, "airspring": air}
-    if base is not None:
-        ratio = base["wall"] / air["wall"]
-        relative = (base["yardstick"] - air["yardstick"]) / air["yardstick"]
-        verdict = "better" if relative < -SAME_RTOL else "the same" if abs(relative) <= SAME_RTOL else "worse"
-        reached = verdict != "worse"
-        print(f"speed ratio baseline/airspring (wall): {ratio:.1f}x")
-        print(f"baseline objective on the yardstick: {relative:+.2e} relative to airspring's -> {verdict} "
-              f"(same = within {SAME_RTOL:g}); baseline reached the same or better objective: {'yes' if reached else 'no'}")
-        if not reached:
-            print("  (the baseline stopped short of airspring's objective: the ratio is a lower bound)")
-        if verdict == "better":
-            outcome = "NOT met (the baseline reached a better objective)"
-        elif ratio >= 5:
-            outcome = "met"
-        else:
-            outcome = "NOT met" if reached else "not shown (the baseline stopped short; raise its caps)"
-        print(f"target: airspring >= 5x faster at the same or a better objective: {outcome}")
-        summary.update(baseline=base, ratio=ratio, relative_objective=relative, verdict=verdict)
-    print(f"whole benchmark: {time.perf_counter() - started:.1f} s; load average (1 min) at start {load:.2f}, "
-          f"at end {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+    summary["machine_end"] = _machine("end")
+    summary["benchmark_seconds"] = time.perf_counter() - started
+    print(f"whole benchmark: {summary['benchmark_seconds']:.1f} s (wall time, on whatever else the machine does)")
     if arguments.json:
-        for side in ("airspring", "baseline"):
-            if side in summary:
-                summary[side] = {k: v for k, v in summary[side].items() if k != "result"}
         with open(arguments.json, "w") as handle:
             json.dump(summary, handle, indent=2, default=float)
     return 0
