@@ -1,9 +1,9 @@
-"""Typed settings of an identification: mesh, smoothing, solver, validation, multistart.
+"""Typed settings of an identification: mesh, smoothing, solver, validation, multistart, limits.
 
 Each group is a frozen dataclass whose fields carry their default, unit, allowed
 range and a one-line description (do-mpc keeps its settings this way). The
-problem file's ``[mesh]``, ``[smoothing]``, ``[solver]``, ``[validation]`` and
-``[multistart]`` tables are validated against schema sections generated from
+problem file's ``[mesh]``, ``[smoothing]``, ``[solver]``, ``[validation]``,
+``[multistart]`` and ``[limits]`` tables are validated against schema sections generated from
 these dataclasses (:func:`section`), so each default lives in exactly one
 place: here.
 
@@ -28,6 +28,7 @@ __all__ = [
     "SolverSettings",
     "ValidationSettings",
     "MultistartSettings",
+    "LimitSettings",
     "SETTINGS_TABLES",
     "section",
     "from_table",
@@ -128,7 +129,7 @@ class SolverSettings:
     gauss_newton_max_iter: int = _setting(
         100,
         "",
-        "Iterations allowed to a Gauss-Newton solve (at most a third of max_iter) before it is done again with the "
+        "Iterations allowed to a Gauss-Newton solve (at most half of max_iter) before it is done again with the "
         "exact Hessian, which gets the rest of max_iter.",
         minimum=1,
         maximum=100000,
@@ -181,9 +182,26 @@ class MultistartSettings:
     intervals_per_second: float = _setting(
         20.0, "1/s", "Mesh of each exploring start (coarser than the final mesh: cheap).", minimum=1.0, maximum=2000.0
     )
-    max_iter: int = _setting(150, "", "Ipopt iterations allowed to each exploring start.", minimum=1, maximum=100000)
+    max_iter: int = _setting(
+        100, "", "Ipopt iterations allowed to each exploring start (Gauss-Newton, then the exact Hessian: half each).",
+        minimum=1, maximum=100000,
+    )
     refine: int = _setting(3, "", "How many of the best distinct optima are refined on the final mesh.", minimum=1,
                            maximum=100)
+
+
+@dataclass(frozen=True)
+class LimitSettings:
+    """Resources a problem may ask for, checked when it is loaded (airspring.problem.size)."""
+
+    max_memory: float = _setting(
+        0.0,
+        "GB",
+        "Largest estimated peak memory of one solve (the NLP, Ipopt and the integrator's check); a bigger "
+        "problem is refused when loaded, with the estimate (0: half of this machine's physical memory).",
+        minimum=0.0,
+        maximum=1e6,
+    )
 
 
 #: Problem-file table -> settings class.
@@ -193,6 +211,7 @@ SETTINGS_TABLES: dict[str, type] = {
     "solver": SolverSettings,
     "validation": ValidationSettings,
     "multistart": MultistartSettings,
+    "limits": LimitSettings,
 }
 
 _KINDS = {"str": str, "int": int, "float": float, "tuple[float, ...]": list, "bool": bool}

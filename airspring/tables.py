@@ -7,6 +7,9 @@ line has one cell per column. Only the requested columns are read, and each of
 their cells must be a finite number; the first requested column (time) must
 increase strictly. No row is ever dropped. Only a regular file is read, and
 only up to :data:`MAX_FILE_BYTES`. Every error names the file and the line.
+
+:func:`read_file_bytes` is the one way a file given by a user is read (the TOML
+files too): a regular file only, opened without blocking, never past a size cap.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import stat
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -21,10 +25,62 @@ import numpy as np
 
 from airspring.errors import AirspringError
 
-__all__ = ["read_columns", "read_text_file", "MAX_FILE_BYTES"]
+__all__ = ["read_columns", "read_text_file", "read_file_bytes", "UnreadableFile", "MAX_FILE_BYTES"]
 
 #: Largest file read (bytes): 256 MiB, about ten million rows of a few columns.
 MAX_FILE_BYTES = 256 * 1024 * 1024
+
+
+class UnreadableFile(Exception):
+    """Why :func:`read_file_bytes` did not read a file: ``reason`` is a phrase for a message
+    (``"file not found"``, ``"is a folder; a regular file is needed"``, ...); ``missing`` and
+    ``folder`` say which of the two common cases it is."""
+
+    def __init__(self, reason: str, *, missing: bool = False, folder: bool = False) -> None:
+        super().__init__(reason)
+        self.reason, self.missing, self.folder = reason, missing, folder
+
+
+def read_file_bytes(path: str | os.PathLike[str], *, max_bytes: int = MAX_FILE_BYTES) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes``, or :class:`UnreadableFile` saying why not.
+
+    The file is opened without blocking (``O_NONBLOCK``: a FIFO does not wait for a
+    writer) and its kind checked on the open descriptor, so a file swapped for a
+    pipe or a device between a check and the open is refused too; at most
+    ``max_bytes + 1`` bytes are ever read, whatever size the file reports
+    (``/dev/zero``, files under ``/proc``).
+    """
+    file = Path(path)
+    try:
+        status = file.stat()  # no open at all for the common bad cases (a folder, a device)
+        if stat.S_ISREG(status.st_mode):
+            descriptor = os.open(file, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+        else:
+            descriptor = None
+    except FileNotFoundError:
+        raise UnreadableFile("file not found", missing=True) from None
+    except OSError as exc:
+        raise UnreadableFile(f"cannot read the file: {exc.strerror or exc}") from None
+    if descriptor is None:
+        raise UnreadableFile(_kind_text(status.st_mode), folder=stat.S_ISDIR(status.st_mode))
+    with os.fdopen(descriptor, "rb") as stream:
+        status = os.fstat(stream.fileno())
+        if not stat.S_ISREG(status.st_mode):
+            raise UnreadableFile(_kind_text(status.st_mode), folder=stat.S_ISDIR(status.st_mode))
+        if status.st_size > max_bytes:
+            raise UnreadableFile(f"is {status.st_size} bytes; at most {max_bytes} bytes are read")
+        try:
+            data = stream.read(max_bytes + 1)
+        except OSError as exc:
+            raise UnreadableFile(f"cannot read the file: {exc.strerror or exc}") from None
+    if len(data) > max_bytes:
+        raise UnreadableFile(f"holds more than {max_bytes} bytes; at most {max_bytes} bytes are read")
+    return data
+
+
+def _kind_text(mode: int) -> str:
+    kind = "a folder" if stat.S_ISDIR(mode) else "not a regular file (a device, pipe or socket)"
+    return f"is {kind}; a regular file is needed"
 
 
 def read_text_file(path: str | os.PathLike[str], *, what: str, error: type[AirspringError]) -> str:
@@ -32,22 +88,9 @@ def read_text_file(path: str | os.PathLike[str], *, what: str, error: type[Airsp
     file = Path(path)
     where = f"{what} {str(file)!r}"
     try:
-        status = file.stat()
-    except FileNotFoundError:
-        raise error(f"{where}: file not found") from None
-    except OSError as exc:
-        raise error(f"{where}: cannot read the file: {exc.strerror or exc}") from None
-    import stat
-
-    if not stat.S_ISREG(status.st_mode):
-        kind = "a folder" if stat.S_ISDIR(status.st_mode) else "not a regular file (a device, pipe or socket)"
-        raise error(f"{where}: is {kind}; a regular file is needed")
-    if status.st_size > MAX_FILE_BYTES:
-        raise error(f"{where}: is {status.st_size} bytes; at most {MAX_FILE_BYTES} bytes are read")
-    try:
-        data = file.read_bytes()
-    except OSError as exc:
-        raise error(f"{where}: cannot read the file: {exc.strerror or exc}") from None
+        data = read_file_bytes(file)
+    except UnreadableFile as exc:
+        raise error(f"{where}: {exc.reason}") from None
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:

@@ -150,7 +150,7 @@ ERRORS = {
     ),
     "negative_frequency": (
         MINIMAL + "frequency = -1.0\n",
-        ("roads[0]", "frequency", "> 0 Hz", "got -1.0"),
+        ("roads[0]", "frequency", "(0, 1000] Hz", "got -1.0"),
     ),
     "negative_road_weight": (
         MINIMAL + "weight = -1.0\n",
@@ -270,16 +270,16 @@ def test_missing_vehicle_file_names_key(tmp_path):
 # -- measured target CSV -------------------------------------------------------------
 
 
-def target_problem(tmp_path: Path, csv_text: str, extra: str = "") -> Path:
+def target_problem(tmp_path: Path, csv_text: str, extra: str = "", horizon: float = 0.2) -> Path:
     write(tmp_path, "measured.csv", csv_text)
-    return write(tmp_path, "target.toml", MINIMAL + 'target_file = "measured.csv"\n' + extra)
+    return write(tmp_path, "target.toml", f"horizon = {horizon}\n" + MINIMAL + 'target_file = "measured.csv"\n' + extra)
 
 
 def test_measured_target_loads(tmp_path):
     time = np.linspace(0.0, 2.0, 41)
     body = 0.05 * np.sin(2 * np.pi * time)
     lines = ["# measured on the rig", "time,body_displacement"] + [f"{float(t)!r},{float(z)!r}" for t, z in zip(time, body)]
-    problem = load_problem(target_problem(tmp_path, "\n".join(lines) + "\n", "weight = 2.5\n"))
+    problem = load_problem(target_problem(tmp_path, "\n".join(lines) + "\n", "weight = 2.5\n", horizon=2.0))
     (case,) = problem.roads
     assert case.weight == 2.5
     assert case.target is not None
@@ -291,7 +291,7 @@ def test_measured_target_loads(tmp_path):
 def test_measured_target_named_columns(tmp_path):
     text = "z_body, extra ,t\n0.0,9,0.0\n0.001,9,0.5\n-0.002,9,1.0\n"
     extra = 'target_time_column = "t"\ntarget_column = "z_body"\n'
-    (case,) = load_problem(target_problem(tmp_path, text, extra)).roads
+    (case,) = load_problem(target_problem(tmp_path, text, extra, horizon=1.0)).roads
     np.testing.assert_array_equal(case.target.time, [0.0, 0.5, 1.0])
     np.testing.assert_array_equal(case.target.body_displacement, [0.0, 0.001, -0.002])
 

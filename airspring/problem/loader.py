@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from airspring.errors import AirspringError, ProblemError
+from airspring.numerics import trapezoid_mean_square
 from airspring.physics.gensys import DESIGN_PARAMETERS
 from airspring.problem.data import data_path
 from airspring.problem.parameter_sets import (
@@ -26,11 +27,12 @@ from airspring.problem.parameter_sets import (
     load_vehicle,
     quarter_car_parameters,
 )
-from airspring.problem.problem import SCALINGS, DesignSpace, MeasuredTarget, Problem, RoadCase
+from airspring.problem.problem import SCALINGS, DesignSpace, MeasuredTarget, Problem, RoadCase, check_road_names
 from airspring.problem.schema import Field, Section, display_path, load_toml, render_markdown, validate
 from airspring.registry import TABLE1_BOX, field, meaning, symbol
-from airspring.roads import road_from_spec
+from airspring.roads import JUMP_TOLERANCE, CsvRoad, road_from_spec
 from airspring.settings import (
+    LimitSettings,
     MeshSettings,
     MultistartSettings,
     SmoothingSettings,
@@ -46,6 +48,26 @@ __all__ = ["load_problem", "PROBLEM_SECTION", "ROAD_CASE_SECTION", "problem_form
 #: The article's Table 1 box (pressure absolute, in Pa: the table prints "kPa").
 TABLE1_BOUNDS = TABLE1_BOX
 _POSITIVE = dict(minimum=0.0, exclusive_minimum=True)
+
+#: Masses of the passive quarter car (kg): lighter than a kilogram, its modes leave
+#: every mesh behind (its collocation march fails at 1e-9 kg).
+QUARTER_CAR_MASSES = {"sprung_mass": (1.0, 1e5), "unsprung_mass": (1.0, 1e5)}
+
+#: Smallest amplitude of a periodic road of a problem (m): a flat road leaves the
+#: car at rest, so its target is identically zero and the fit, measured relative
+#: to the target, divides by zero.
+MIN_ROAD_AMPLITUDE = 1e-6
+
+#: Smallest RMS of a measured target within the horizon (m), for the same reason.
+MIN_TARGET_RMS = 1e-9
+
+
+def _override_field(name: str) -> Field:
+    description = f"Override of {name} ({meaning(name)})"
+    if name in QUARTER_CAR_MASSES:
+        low, high = QUARTER_CAR_MASSES[name]
+        return field(name, description, default=None, minimum=low, maximum=high, exclusive_minimum=False)
+    return field(name, description, default=None)
 
 
 def _design_parameter_section(name: str) -> Section:
@@ -81,7 +103,7 @@ PASSIVE_SECTION = Section(
         Section(
             "overrides",
             "Replace quarter-car parameters after derivation (keys of the passive model).",
-            tuple(field(n, f"Override of {n} ({meaning(n)})", default=None) for n in PASSIVE_NAMES),
+            tuple(_override_field(n) for n in PASSIVE_NAMES),
         ),
     ),
 )
@@ -113,6 +135,7 @@ SMOOTHING_SECTION = section(SmoothingSettings)
 SOLVER_SECTION = section(SolverSettings)
 VALIDATION_SECTION = section(ValidationSettings)
 MULTISTART_SECTION = section(MultistartSettings)
+LIMITS_SECTION = section(LimitSettings)
 
 PROBLEM_SECTION = Section(
     "problem",
@@ -130,6 +153,7 @@ PROBLEM_SECTION = Section(
         SOLVER_SECTION,
         VALIDATION_SECTION,
         MULTISTART_SECTION,
+        LIMITS_SECTION,
     ),
 )
 
@@ -159,12 +183,35 @@ _ROAD_UNITS = {
 }
 
 
+def _road_key_allowed(kind: str, key: str) -> str:
+    from airspring.roads import ROAD_KINDS
+    from airspring.roads.iso8608 import ISO8608_MAX_WAVES
+
+    allowed = ROAD_KINDS[kind].RANGES.get(key)
+    if allowed is not None:
+        text = allowed.text()
+        if key in ("min_wavenumber", "max_wavenumber"):
+            text += ", min < max"
+        if key == "amplitude":
+            text += f"; at least {MIN_ROAD_AMPLITUDE:g} in a problem"
+        return text
+    if key == "rise_time":
+        return "[0, 1 / (4 frequency))"
+    if key == "n_waves":
+        return f"[1, {ISO8608_MAX_WAVES}]"
+    if key == "seed":
+        return ">= 0"
+    if key == "name":
+        return "1-64 of A-Z a-z 0-9 _ -, unique"
+    return ""
+
+
 def _road_keys_markdown() -> str:
     import dataclasses
 
     from airspring.roads import ROAD_KINDS, SPEC_KEYS
 
-    lines = ["| Kind | Key | Unit | Default |", "|---|---|---|---|"]
+    lines = ["| Kind | Key | Unit | Default | Allowed |", "|---|---|---|---|---|"]
     for kind, keys in SPEC_KEYS.items():
         defaults = {}
         if dataclasses.is_dataclass(ROAD_KINDS[kind]):
@@ -174,7 +221,8 @@ def _road_keys_markdown() -> str:
                 continue
             default = defaults.get(key, "required" if key == "file" else "")
             shown = f"{default!r}" if default != "" else ""
-            lines.append(f"| `{kind}` | `{key}` | {_ROAD_UNITS.get(key, '')} | {shown} |")
+            allowed = _road_key_allowed(kind, key)
+            lines.append(f"| `{kind}` | `{key}` | {_ROAD_UNITS.get(key, '')} | {shown} | {allowed} |")
     return "\n".join(lines)
 
 
@@ -210,7 +258,8 @@ the road's own keys (next table) an entry may hold:
 
 A `target_file` is a CSV with a header row naming its columns (`time` and
 `body_displacement` by default, in s and m); the road is still needed, since the
-air car is driven by it.
+air car is driven by it. Its times must cover the horizon, and its RMS within
+the horizon must be at least {MIN_TARGET_RMS:g} m (the fit is measured relative to it).
 
 ## `[[checks]]`: roads only evaluated
 
@@ -220,6 +269,28 @@ reported, not fitted (the article's random road in `paper.toml`).
 ## Road kinds and their keys
 
 {_road_keys_markdown()}
+
+A road's `name` (by default its kind) names its output files, `<name>.csv` and
+`<name>.png`: it must be 1 to 64 letters, digits, `_` or `-`, start with a
+letter or a digit, differ from every other road's name (fitted or checked)
+without regard to case, and not be `overview`, `result`, `multistart` or
+`starts` (other files of the output folder) or a Windows device name (`con`,
+`nul`, `com1`, ...). A `csv` road's times must cover the horizon, and its
+displacement vary by at most 2 m within it. No road may be flat (the target
+would be zero): a periodic road's amplitude must be at least {MIN_ROAD_AMPLITUDE:g} m,
+a `csv` road's displacement vary by at least {2 * MIN_ROAD_AMPLITUDE:g} m. Every road's highest frequency (a periodic road's `frequency`, an
+ISO 8608 road's fastest cosine, `speed` times its wavenumber) must be at most
+`1 / (2 validation.sample_step)`, and the horizon at least two sample steps.
+
+## Limits
+
+Every file (the problem, vehicles, constants, CSVs) must be a regular file: a
+pipe or a device is refused without being opened for reading. A TOML file may
+hold at most 4 MiB and nest tables and arrays at most 32 deep; a CSV at most
+256 MiB. Before anything is built, the NLP's variables, Jacobian nonzeros and
+the solve's peak memory are estimated (`airspring.problem.size`); a problem
+whose estimate exceeds `limits.max_memory` is refused with the estimate
+(`problems/paper.toml`: 68,006 variables, 479,940 nonzeros, about 350 MB).
 """
 
 
@@ -235,9 +306,10 @@ def _read_target(path: Path, time_column: str, value_column: str, source: str, w
     return MeasuredTarget(data[time_column], data[value_column], source=display_path(path))
 
 
-def _road_cases(entries: Any, key: str, base: Path, source: str, *, fitted: bool) -> tuple:
+def _road_cases(entries: Any, key: str, base: Path, source: str, *, fitted: bool) -> list[tuple[str, Mapping, Any]]:
+    """``(where, spec, road or RoadCase)`` of every entry of ``[[roads]]`` or ``[[checks]]``."""
     if entries is None:
-        return ()
+        return []
     if not isinstance(entries, list) or not all(isinstance(e, Mapping) for e in entries):
         raise ProblemError(f"{key} in {source} must be an array of tables ([[{key}]]); got {type(entries).__name__}")
     result = []
@@ -254,40 +326,148 @@ def _road_cases(entries: Any, key: str, base: Path, source: str, *, fitted: bool
         except AirspringError as error:
             raise ProblemError(str(error)) from error
         if not fitted:
-            result.append(road)
+            result.append((where, spec, road))
             continue
         target = None
         if case["target_file"] is not None:
             target = _read_target(base / case["target_file"], case["target_time_column"], case["target_column"], source, where)
-        result.append(RoadCase(name=road.name, road=road, weight=case["weight"], target=target))
-    return tuple(result)
+        result.append((where, spec, RoadCase(name=road.name, road=road, weight=case["weight"], target=target)))
+    return result
+
+
+def _check_names(entries: list[tuple[str, Mapping, Any]], source: str) -> None:
+    named = []
+    for where, spec, item in entries:
+        road = item.road if isinstance(item, RoadCase) else item
+        named.append((f"{where}.name", road.name, "name" not in spec))
+    check_road_names(named, source)
+
+
+def _covers(start: float, end: float, horizon: float) -> bool:
+    """Whether samples from ``start`` to ``end`` cover ``[0, horizon]`` (within a CSV road's own tolerance)."""
+    tolerance = JUMP_TOLERANCE * (end - start)
+    return start <= tolerance and end >= horizon - tolerance
+
+
+_FLAT = (
+    "a flat road leaves the cars at rest: the passive car's response, the target, is identically zero (the fit, "
+    "measured relative to it, divides by zero), and the air car's says nothing of its design"
+)
+
+
+def _check_road(where: str, road: Any, horizon: float, sample_step: float, source: str) -> None:
+    """What a road must be for this problem: not flat, covering the horizon, resolved by the check."""
+    if road.kind in ("sine", "square", "sawtooth") and road.amplitude < MIN_ROAD_AMPLITUDE:
+        raise ProblemError(
+            f"{where}.amplitude in {source} must be within [{MIN_ROAD_AMPLITUDE:g}, 1] m; got {road.amplitude!r}: {_FLAT}"
+        )
+    if isinstance(road, CsvRoad):
+        shown = display_path(road.source)
+        if not _covers(road.start_time, road.end_time, horizon):
+            raise ProblemError(
+                f"{where}.file {shown} in {source}: the road's times must cover the horizon [0, {horizon:g}] s; "
+                f"they span [{road.start_time:g}, {road.end_time:g}] s"
+            )
+        inside = road.displacements[(road.times > 0.0) & (road.times < horizon)]
+        values = np.concatenate([road.displacement(np.array([0.0, horizon])), inside])
+        spread = float(np.max(values) - np.min(values))
+        if not MIN_ROAD_AMPLITUDE * 2 <= spread <= 2.0:
+            reason = _FLAT if spread < 2 * MIN_ROAD_AMPLITUDE else "2 m: the peak-to-peak of a periodic road of the largest amplitude, 1 m"
+            raise ProblemError(
+                f"{where}.file {shown} in {source}: the road's displacement must vary by "
+                f"[{2 * MIN_ROAD_AMPLITUDE:g}, 2] m (largest minus smallest) within the horizon [0, {horizon:g}] s; "
+                f"got {spread:g} m ({reason})"
+            )
+    highest = road.highest_frequency
+    nyquist = 0.5 / sample_step
+    if highest is not None and highest > nyquist:
+        what = "the fastest cosine: speed times its wavenumber" if road.kind == "iso8608" else "frequency"
+        raise ProblemError(
+            f"{where} in {source}: the road's highest frequency must be at most {nyquist:g} Hz, half the sampling "
+            f"rate of the integrator's check (1 / (2 validation.sample_step), validation.sample_step = {sample_step:g} s), "
+            f"or its trajectories alias; got {highest:g} Hz ({what})"
+        )
+
+
+def _check_target(where: str, case: RoadCase, column: str, horizon: float, source: str) -> None:
+    """A measured target covers the horizon and is not zero."""
+    target = case.target
+    if target is None:
+        return
+    key = f"{where}.target_file {target.source} in {source}"
+    start, end = float(target.time[0]), float(target.time[-1])
+    if not _covers(start, end, horizon):
+        raise ProblemError(
+            f"{key}: the target's times must cover the horizon [0, {horizon:g}] s; they span [{start:g}, {end:g}] s"
+        )
+    inside = (target.time >= 0.0) & (target.time <= horizon)
+    count = int(np.count_nonzero(inside))
+    if count < 2:
+        raise ProblemError(
+            f"{key}: needs at least two samples within the horizon [0, {horizon:g}] s; got {count}"
+        )
+    values = target.body_displacement[inside]
+    scale = float(np.max(np.abs(values)))
+    mean_square = trapezoid_mean_square(target.time[inside], values / scale) if scale > 0 else 0.0
+    rms = scale * math.sqrt(mean_square)
+    if not rms >= MIN_TARGET_RMS:
+        raise ProblemError(
+            f"{key}: column {column!r} must have an RMS of at least {MIN_TARGET_RMS:g} m within the horizon "
+            f"[0, {horizon:g}] s, since the fit is measured relative to it; got {rms:g} m over {count} samples"
+            + (" (all zero)" if scale == 0 else "")
+        )
+
+
+def _check_passive(parameters: Mapping[str, float], overrides: Mapping[str, Any], passive: Mapping[str, Any], source: str) -> None:
+    for name, (low, high) in QUARTER_CAR_MASSES.items():
+        value = float(parameters[name])
+        if overrides.get(name) is None and not low <= value <= high:
+            raise ProblemError(
+                f"passive.vehicle = {passive['vehicle']!r} in {source}: the {name} of its {passive['corner']} quarter car "
+                f"(mass_share = {passive['mass_share']!r}) must be within [{low:g}, {high:g}] kg; got {value:g} kg "
+                f"(a lighter mass has modes faster than any mesh)"
+            )
 
 
 def load_problem(path: str | Path | None = None) -> Problem:
     """Load and validate a problem file; None gives the article's case (problems/paper.toml).
 
-    Every error names the file, the key, what is allowed and what was given.
+    Everything that can be checked before a solve is checked here, so that a
+    bad file fails at once rather than after a build or a solve: the schema,
+    road names (safe, unique, not reserved), roads and measured targets that
+    cover the horizon and are not flat or zero, road frequencies the
+    integrator's grid resolves, the passive car's masses, and the size of the
+    NLP against ``limits.max_memory`` (:mod:`airspring.problem.size`). Every
+    error names the file, the key, what is allowed and what was given.
     """
+    from airspring.problem.size import check_size
+
     file = data_path("problems", "paper") if path is None else Path(path)
     source = display_path(file)
     raw = load_toml(file, error=ProblemError)
     base = file.parent
     roads_raw, checks_raw = raw.pop("roads", None), raw.pop("checks", None)
     values = validate(raw, PROBLEM_SECTION, source=source, error=ProblemError)
+    horizon, sample_step = values["horizon"], values["validation"]["sample_step"]
+    if horizon < 2 * sample_step:
+        raise ProblemError(
+            f"horizon in {source} must be at least 2 validation.sample_step = {2 * sample_step:g} s, so that the "
+            f"integrator's check has three samples; got {horizon!r}"
+        )
     if roads_raw is None:
         raise ProblemError(f"missing [[roads]] in {source}: at least one road must be fitted")
     if isinstance(roads_raw, list) and not roads_raw:
         raise ProblemError(f"[[roads]] in {source} is empty: at least one road must be fitted")
-    roads = _road_cases(roads_raw, "roads", base, source, fitted=True)
-    for index, case in enumerate(roads):
-        if case.target is not None:
-            inside = int(np.count_nonzero((case.target.time >= 0.0) & (case.target.time <= values["horizon"])))
-            if inside < 2:
-                raise ProblemError(
-                    f"roads[{index}].target_file {case.target.source} in {source}: needs at least two samples "
-                    f"within the horizon [0, {values['horizon']:g}] s; got {inside}"
-                )
-    checks = _road_cases(checks_raw, "checks", base, source, fitted=False)
+    fitted = _road_cases(roads_raw, "roads", base, source, fitted=True)
+    checked = _road_cases(checks_raw, "checks", base, source, fitted=False)
+    _check_names(fitted + checked, source)
+    for (where, _, case), entry in zip(fitted, roads_raw):
+        _check_road(where, case.road, horizon, sample_step, source)
+        _check_target(where, case, entry.get("target_column", "body_displacement"), horizon, source)
+    for where, _, road in checked:
+        _check_road(where, road, horizon, sample_step, source)
+    roads = tuple(case for _, _, case in fitted)
+    checks = tuple(road for _, _, road in checked)
 
     passive = values["passive"]
     try:
@@ -303,6 +483,7 @@ def load_problem(path: str | Path | None = None) -> Problem:
     for name, value in values["passive"]["overrides"].items():
         if value is not None:
             parameters[name] = value
+    _check_passive(parameters, values["passive"]["overrides"], passive, source)
 
     design = values["design"]
     lower, upper, initial = {}, {}, {}
@@ -319,12 +500,12 @@ def load_problem(path: str | Path | None = None) -> Problem:
                 f"design.{name}.initial in {source} must be within [{low:g}, {high:g}] {UNITS[name]}; got {guess:g}"
             )
         lower[name], upper[name], initial[name] = low, high, guess
-    return Problem(
+    problem = Problem(
         passive_parameters=parameters,
         constants=constants,
         design=DesignSpace(lower, upper, initial, scaling=design["scaling"]),
         roads=roads,
-        horizon=values["horizon"],
+        horizon=horizon,
         checks=checks,
         mesh=from_table(MeshSettings, values["mesh"]),
         smoothing=from_table(SmoothingSettings, values["smoothing"]),
@@ -334,7 +515,10 @@ def load_problem(path: str | Path | None = None) -> Problem:
         title=values["title"],
         static_load=design["static_load"],
         multistart=from_table(MultistartSettings, values["multistart"]),
+        limits=from_table(LimitSettings, values["limits"]),
     )
+    check_size(problem)
+    return problem
 
 
 if __name__ == "__main__":

@@ -8,7 +8,8 @@ can be built directly in code.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+import re
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -18,6 +19,7 @@ from airspring.errors import ProblemError
 from airspring.physics.gensys import DESIGN_PARAMETERS, VEHICLE_PARAMETERS
 from airspring.settings import (
     SETTINGS_TABLES,
+    LimitSettings,
     MeshSettings,
     MultistartSettings,
     SmoothingSettings,
@@ -26,9 +28,86 @@ from airspring.settings import (
     coerce,
 )
 
-__all__ = ["Problem", "RoadCase", "MeasuredTarget", "DesignSpace", "SCALINGS"]
+__all__ = [
+    "Problem",
+    "RoadCase",
+    "MeasuredTarget",
+    "DesignSpace",
+    "SCALINGS",
+    "ROAD_NAME_PATTERN",
+    "RESERVED_ROAD_NAMES",
+    "road_name_problem",
+    "check_road_names",
+]
 
 SCALINGS = ("log", "linear")
+
+#: A road's name names its output files (``<name>.csv``, ``<name>.png`` in the output
+#: folder), so it is a short slug: no path separator, no dot, no control character.
+ROAD_NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
+
+#: Names a road may not take, compared without case (case-insensitive file systems):
+#: the other files of an output folder (``overview.png``, ``result.json``,
+#: ``multistart.json``, ``starts/``) and the device names of Windows.
+RESERVED_ROAD_NAMES = frozenset(
+    ("overview", "result", "multistart", "starts", "con", "prn", "aux", "nul")
+    + tuple(f"com{i}" for i in range(1, 10))
+    + tuple(f"lpt{i}" for i in range(1, 10))
+)
+
+
+def _shown_name(name: str) -> str:
+    if len(name) <= 40:
+        return repr(name)
+    return f"{name[:40]!r}... ({len(name)} characters)"
+
+
+def road_name_problem(name: object) -> str | None:
+    """Why ``name`` cannot name a road, as the end of a sentence ``"<key> ... must ..."``; None if it can."""
+    if not isinstance(name, str):
+        return f"must be a string; got {name!r}"
+    if not ROAD_NAME_PATTERN.fullmatch(name):
+        return (
+            "must be 1 to 64 letters, digits, '_' or '-', starting with a letter or a digit "
+            f"(it names the output files <name>.csv and <name>.png); got {_shown_name(name)}"
+        )
+    if name.casefold() in RESERVED_ROAD_NAMES:
+        return (
+            "must not be a reserved name (overview, result, multistart, starts: other files of the output "
+            f"folder; con, prn, aux, nul, com1-com9, lpt1-lpt9: devices on Windows), in any case; got {name!r}"
+        )
+    return None
+
+
+def check_road_names(entries: Sequence[tuple], source: str) -> None:
+    """Every road name a safe slug (:func:`road_name_problem`), and no two alike without case.
+
+    ``entries`` are ``(key, name)`` or ``(key, name, defaulted)`` tuples, fitted
+    roads first, the key as a message shows it (``"roads[0].name"``);
+    ``defaulted`` says the name was not given (a road's name defaults to its kind).
+
+    Raises
+    ------
+    ProblemError
+        Naming the key, the rule and the name given.
+    """
+    seen: dict[str, tuple[str, str, bool]] = {}
+    for entry in entries:
+        key, name = entry[0], entry[1]
+        defaulted = bool(entry[2]) if len(entry) > 2 else False
+        problem = road_name_problem(name)
+        if problem is not None:
+            raise ProblemError(f"{key} in {source} {problem}")
+        folded = str(name).casefold()
+        if folded in seen:
+            other_key, other, other_defaulted = seen[folded]
+            raise ProblemError(
+                f"{key} in {source} must differ from {other_key} = {other!r}"
+                + (" (not given: the road's kind)" if other_defaulted else "")
+                + ", without regard to case, since every road names its output files <name>.csv and <name>.png; "
+                f"got {name!r}" + (" (not given: a road's name defaults to its kind)" if defaulted else "")
+            )
+        seen[folded] = (key, str(name), defaulted)
 
 
 @dataclass(frozen=True, eq=False)
@@ -147,6 +226,8 @@ class Problem:
     multistart : MultistartSettings
         How each start of :func:`airspring.fit.multistart.multistart` explores
         and how many of the best distinct optima are refined.
+    limits : LimitSettings
+        The largest problem accepted when loaded (:mod:`airspring.problem.size`).
     static_load : bool
         Enforce ``(p_i - p_atm) A_e = m_s g`` (the bag carries the body); the
         identification then also solves the free case and reports the difference.
@@ -166,15 +247,18 @@ class Problem:
     title: str = ""
     static_load: bool = False
     multistart: MultistartSettings = field(default_factory=MultistartSettings)
+    limits: LimitSettings = field(default_factory=LimitSettings)
 
     def __post_init__(self) -> None:
         for name, cls in SETTINGS_TABLES.items():
             object.__setattr__(self, name, coerce(cls, getattr(self, name), source=self.source, error=ProblemError))
         if not self.roads:
             raise ProblemError(f"[[roads]] in {self.source}: at least one road is needed")
-        names = [case.name for case in self.roads]
-        if len(set(names)) != len(names):
-            raise ProblemError(f"{self.source}: road names must be unique; got {', '.join(names)}")
+        check_road_names(
+            [(f"roads[{i}].name", case.name) for i, case in enumerate(self.roads)]
+            + [(f"checks[{i}].name", getattr(road, "name", None)) for i, road in enumerate(self.checks)],
+            self.source,
+        )
         if not (math.isfinite(self.horizon) and self.horizon > 0):
             raise ProblemError(f"horizon in {self.source} must be a finite number > 0 s; got {self.horizon}")
         eps = self.smoothing.eps

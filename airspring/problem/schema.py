@@ -37,6 +37,8 @@ from airspring.errors import AirspringError, ParameterError
 
 __all__ = [
     "KINDS",
+    "MAX_TOML_BYTES",
+    "MAX_TOML_DEPTH",
     "REQUIRED",
     "Field",
     "Section",
@@ -328,8 +330,19 @@ def display_path(path: str | Path) -> str:
     return str(candidate)
 
 
+#: Largest TOML file read (bytes): a problem or parameter file is a few kilobytes.
+MAX_TOML_BYTES: Final = 4 * 1024 * 1024
+
+#: Deepest nesting of tables and arrays accepted in a TOML file (the schemas use 3).
+MAX_TOML_DEPTH: Final = 32
+
+
 def load_toml(path: str | Path, *, error: type[AirspringError] = ParameterError) -> dict[str, Any]:
     """Read a TOML file, raising a clear error that names the file.
+
+    Only a regular file of at most :data:`MAX_TOML_BYTES` is read (a FIFO or a
+    device is refused without blocking, see :func:`airspring.tables.read_file_bytes`),
+    and tables and arrays may nest at most :data:`MAX_TOML_DEPTH` deep.
 
     Parameters
     ----------
@@ -346,26 +359,62 @@ def load_toml(path: str | Path, *, error: type[AirspringError] = ParameterError)
     Raises
     ------
     AirspringError
-        ``error`` if the file is missing or unreadable, or is not valid TOML
-        (the message then includes tomllib's line and column).
+        ``error`` if the file is missing, unreadable, not a regular file, too
+        large, nested too deep or not valid TOML (the message then includes
+        tomllib's line and column).
     """
+    from airspring.tables import UnreadableFile, read_file_bytes
+
     path = Path(path)
     shown = display_path(path)
     try:
-        with path.open("rb") as stream:
-            return tomllib.load(stream)
-    except FileNotFoundError:
-        raise error(f"file not found: {shown} (looked for {path.absolute()})") from None
-    except IsADirectoryError:
-        raise error(f"cannot read {shown}: it is a directory, not a TOML file") from None
-    except OSError as exc:
-        raise error(f"cannot read {shown}: {exc.strerror or exc}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise error(f"invalid TOML in {shown}: {exc}") from exc
+        data = read_file_bytes(path, max_bytes=MAX_TOML_BYTES)
+    except UnreadableFile as exc:
+        if exc.missing:
+            raise error(f"file not found: {shown} (looked for {path.absolute()})") from None
+        if exc.folder:
+            raise error(f"cannot read {shown}: it is a directory, not a TOML file") from None
+        raise error(f"cannot read {shown}: it {exc.reason}" if exc.reason.startswith(("is ", "holds "))
+                    else f"cannot read {shown}: {exc.reason}") from None
+    try:
+        text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise error(
             f"invalid TOML in {shown}: the file is not UTF-8 text ({exc.reason} at byte {exc.start})"
-        ) from exc
+        ) from None
+    try:
+        document = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"invalid TOML in {shown}: {exc}") from exc
+    except RecursionError:
+        raise error(
+            f"invalid TOML in {shown}: tables or arrays nested too deep to parse; at most {MAX_TOML_DEPTH} levels are allowed"
+        ) from None
+    deep = _too_deep(document)
+    if deep is not None:
+        raise error(
+            f"invalid TOML in {shown}: {deep or 'the document'} nests tables and arrays more than {MAX_TOML_DEPTH} "
+            f"levels deep; at most {MAX_TOML_DEPTH} are allowed"
+        )
+    return document
+
+
+def _too_deep(document: Mapping[str, Any]) -> str | None:
+    """The top-level key under which tables and arrays nest deeper than :data:`MAX_TOML_DEPTH`, or None
+    (iterative: a deep document cannot exhaust the stack here)."""
+    stack: list[tuple[Any, int, str]] = [(document, 0, "")]
+    while stack:
+        value, depth, key = stack.pop()
+        if isinstance(value, Mapping):
+            children = [(child, key or str(name)) for name, child in value.items()]
+        elif isinstance(value, list):
+            children = [(child, key) for child in value]
+        else:
+            continue
+        if depth > MAX_TOML_DEPTH:
+            return key
+        stack.extend((child, depth + 1, child_key) for child, child_key in children)
+    return None
 
 
 def check_value(

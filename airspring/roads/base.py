@@ -52,7 +52,9 @@ from __future__ import annotations
 import math
 import numbers
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any, ClassVar
 
 import casadi as ca
@@ -60,7 +62,7 @@ import numpy as np
 
 from airspring.errors import RoadError
 
-__all__ = ["JUMP_TOLERANCE", "Jump", "Road"]
+__all__ = ["JUMP_TOLERANCE", "Jump", "Range", "Road"]
 
 JUMP_TOLERANCE = 1e-9
 """Tolerance, as a fraction of the period, within which a time is a jump time."""
@@ -98,11 +100,40 @@ def _non_negative(owner: str, name: str, value: Any, unit: str) -> float:
     return number
 
 
-def _integer(owner: str, name: str, value: Any, minimum: int) -> int:
+@dataclass(frozen=True)
+class Range:
+    """The values a road setting may take: ``[low, high]``, the low end excluded if ``open_low``.
+
+    The ranges keep every road within what the quarter cars and the NLP can
+    follow (the docs page of the problem format lists them).
+    """
+
+    low: float
+    high: float
+    open_low: bool = False
+
+    def text(self) -> str:
+        """Interval notation, e.g. ``"(0, 1000]"``."""
+        return f"{'(' if self.open_low else '['}{self.low:g}, {self.high:g}]"
+
+    def allows(self, value: float) -> bool:
+        return (value > self.low if self.open_low else value >= self.low) and value <= self.high
+
+
+def _bounded(owner: str, name: str, value: Any, unit: str, allowed: Range) -> float:
+    """``value`` as a finite float within ``allowed``, or a RoadError naming ``owner.name``."""
+    number = _real(owner, name, value, unit)
+    if not allowed.allows(number):
+        raise RoadError(f"{owner}: {name} must be within {allowed.text()} {unit}; got {value!r}")
+    return number
+
+
+def _integer(owner: str, name: str, value: Any, minimum: int, maximum: int | None = None) -> int:
+    allowed = f">= {minimum}" if maximum is None else f"within [{minimum}, {maximum}]"
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise RoadError(f"{owner}: {name} must be an integer >= {minimum}; got {value!r}")
-    if int(value) < minimum:
-        raise RoadError(f"{owner}: {name} must be an integer >= {minimum}; got {value!r}")
+        raise RoadError(f"{owner}: {name} must be an integer {allowed}; got {value!r}")
+    if int(value) < minimum or (maximum is not None and int(value) > maximum):
+        raise RoadError(f"{owner}: {name} must be an integer {allowed}; got {value!r}")
     return int(value)
 
 
@@ -168,6 +199,8 @@ class Road(ABC):
     """
 
     kind: ClassVar[str]
+    #: Allowed values of the road's numeric settings (the docs page lists them).
+    RANGES: ClassVar[Mapping[str, Range]] = MappingProxyType({})
     name: str
 
     # -- public interface -------------------------------------------------
@@ -180,6 +213,12 @@ class Road(ABC):
     @property
     def integration_step_limit(self) -> float | None:
         """Largest step an adaptive integrator may take on this road (None: no limit)."""
+        return None
+
+    @property
+    def highest_frequency(self) -> float | None:
+        """The road's highest frequency (Hz): a periodic road's fundamental, an ISO 8608 road's
+        fastest cosine; None when it has none (a measured road)."""
         return None
 
     def displacement(self, t: Any, *, side: str = "right") -> np.ndarray:
@@ -239,6 +278,22 @@ class Road(ABC):
         """
         start, end = self._interval(t_start, t_end)
         return self._jumps(start, end)
+
+    def jump_count(self, t_start: float, t_end: float) -> int:
+        """How many jumps :meth:`jumps` lists, without listing them (a periodic road counts them
+        in constant time, so a size estimate can ask about a road with billions of jumps).
+
+        Parameters
+        ----------
+        t_start, t_end : float
+            ``0 <= t_start < t_end`` (s).
+
+        Returns
+        -------
+        int
+        """
+        start, end = self._interval(t_start, t_end)
+        return self._jump_count(start, end)
 
     def pieces(self, t_start: float, t_end: float) -> tuple[tuple[float, float, int], ...]:
         """The smooth stretches of ``[t_start, t_end]`` between jumps.
@@ -313,6 +368,9 @@ class Road(ABC):
 
     def _jumps(self, start: float, end: float) -> tuple[Jump, ...]:
         return ()
+
+    def _jump_count(self, start: float, end: float) -> int:
+        return len(self._jumps(start, end))
 
     def _pieces(self, start: float, end: float) -> tuple[tuple[float, float, int], ...]:
         return ((start, end, 0),)

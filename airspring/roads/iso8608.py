@@ -12,9 +12,9 @@ import casadi as ca
 import numpy as np
 
 from airspring.errors import RoadError
-from airspring.roads.base import _TWO_PI, Road, _integer, _positive, _readonly, _real, _set, _text
+from airspring.roads.base import _TWO_PI, Range, Road, _bounded, _integer, _readonly, _set, _text
 
-__all__ = ["ISO8608Road", "ISO8608_CLASSES", "ISO8608_REFERENCE_WAVENUMBER"]
+__all__ = ["ISO8608Road", "ISO8608_CLASSES", "ISO8608_REFERENCE_WAVENUMBER", "ISO8608_RANGES", "ISO8608_MAX_WAVES"]
 
 ISO8608_REFERENCE_WAVENUMBER = 0.1
 """``n0`` of ISO 8608 (cycle/m)."""
@@ -32,6 +32,21 @@ ISO8608_CLASSES: Mapping[str, float] = MappingProxyType(
     }
 )
 """Class midpoints ``G_d(n0)`` of the ISO 8608 displacement PSD (m^3)."""
+
+ISO8608_RANGES: Mapping[str, Range] = MappingProxyType(
+    {
+        "speed": Range(0.0, 100.0, open_low=True),  # 360 km/h
+        "duration": Range(0.0, 86400.0, open_low=True),  # a day
+        # wavelengths from 1 km to 10 cm: ISO 8608 covers 0.011 to 2.83 cycle/m, and the
+        # tyre's contact patch filters out the shorter waves
+        "min_wavenumber": Range(0.001, 10.0),
+        "max_wavenumber": Range(0.001, 10.0),
+    }
+)
+"""Allowed speed (m/s), duration (s) and wavenumber band (cycle/m) of an ISO 8608 road."""
+
+ISO8608_MAX_WAVES = 10000
+"""Most cosines an ISO 8608 road sums (every evaluation of the road costs one per cosine)."""
 
 
 @dataclass(frozen=True)
@@ -57,16 +72,16 @@ class ISO8608Road(Road):
     road_class : str
         ``"A"`` ... ``"H"`` (lower case accepted).
     speed : float
-        Vehicle speed ``> 0`` (m/s).
+        Vehicle speed within ``(0, 100]`` (m/s).
     seed : int
         ``>= 0``; the same seed gives the same road.
     duration : float
-        Nominal length of a run ``> 0`` (s); kept for the record (``length``).
+        Nominal length of a run within ``(0, 86400]`` (s); kept for the record (``length``).
         The profile itself is defined for every ``t``.
     min_wavenumber, max_wavenumber : float
-        Band ``0 < min < max`` (cycle/m).
+        Band ``min < max``, both within ``[0.001, 10]`` (cycle/m).
     n_waves : int
-        Number of cosines ``>= 1``.
+        Number of cosines, ``1`` to :data:`ISO8608_MAX_WAVES`.
     spacing : {"log", "linear"}
         Bin spacing.
     name : str
@@ -101,6 +116,7 @@ class ISO8608Road(Road):
     phases: np.ndarray = field(init=False, repr=False, compare=False)
 
     _CHUNK: ClassVar[int] = 4096
+    RANGES: ClassVar[Mapping[str, Range]] = ISO8608_RANGES
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
@@ -108,18 +124,18 @@ class ISO8608Road(Road):
         if not isinstance(self.road_class, str) or self.road_class.upper() not in ISO8608_CLASSES:
             raise RoadError(f"{owner}: road_class must be one of {classes}; got {self.road_class!r}")
         _set(self, "road_class", self.road_class.upper())
-        _set(self, "speed", _positive(owner, "speed", self.speed, "m/s"))
+        _set(self, "speed", _bounded(owner, "speed", self.speed, "m/s", ISO8608_RANGES["speed"]))
         _set(self, "seed", _integer(owner, "seed", self.seed, 0))
-        _set(self, "duration", _positive(owner, "duration", self.duration, "s"))
-        low = _positive(owner, "min_wavenumber", self.min_wavenumber, "cycle/m")
-        high = _real(owner, "max_wavenumber", self.max_wavenumber, "cycle/m")
+        _set(self, "duration", _bounded(owner, "duration", self.duration, "s", ISO8608_RANGES["duration"]))
+        low = _bounded(owner, "min_wavenumber", self.min_wavenumber, "cycle/m", ISO8608_RANGES["min_wavenumber"])
+        high = _bounded(owner, "max_wavenumber", self.max_wavenumber, "cycle/m", ISO8608_RANGES["max_wavenumber"])
         if high <= low:
             raise RoadError(
                 f"{owner}: max_wavenumber must be > min_wavenumber = {low!r} cycle/m; got {self.max_wavenumber!r}"
             )
         _set(self, "min_wavenumber", low)
         _set(self, "max_wavenumber", high)
-        _set(self, "n_waves", _integer(owner, "n_waves", self.n_waves, 1))
+        _set(self, "n_waves", _integer(owner, "n_waves", self.n_waves, 1, ISO8608_MAX_WAVES))
         if self.spacing not in ("log", "linear"):
             raise RoadError(f"{owner}: spacing must be 'log' or 'linear'; got {self.spacing!r}")
         _set(self, "name", _text(owner, "name", self.name))
@@ -138,6 +154,11 @@ class ISO8608Road(Road):
         _set(self, "temporal_frequencies", _readonly(centres * self.speed))
         _set(self, "amplitudes", _readonly(np.sqrt(2.0 * bin_variance)))
         _set(self, "phases", _readonly(phases))
+
+    @property
+    def highest_frequency(self) -> float:
+        """The fastest cosine's temporal frequency (Hz)."""
+        return float(np.max(self.temporal_frequencies))
 
     @property
     def psd_reference(self) -> float:

@@ -5,16 +5,32 @@ from __future__ import annotations
 import math
 import numbers
 from abc import abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any, ClassVar
 
 import casadi as ca
 import numpy as np
 
 from airspring.errors import RoadError
-from airspring.roads.base import _TWO_PI, JUMP_TOLERANCE, Jump, Road, _non_negative, _positive, _real, _set, _text
+from airspring.roads.base import _TWO_PI, JUMP_TOLERANCE, Jump, Range, Road, _bounded, _set, _text
 
-__all__ = ["Sine", "Square", "Sawtooth"]
+__all__ = ["Sine", "Square", "Sawtooth", "PERIODIC_RANGES"]
+
+PERIODIC_RANGES: Mapping[str, Range] = MappingProxyType(
+    {
+        # a road of 1 m amplitude already lifts the wheel by more than any suspension travels
+        "amplitude": Range(0.0, 1.0),
+        # far above what the quarter cars respond to (their modes are near 1 and 10 Hz),
+        # and it bounds the jumps of the exact roads: 2000 per second at most
+        "frequency": Range(0.0, 1000.0, open_low=True),
+        # beyond a few cycles a phase only costs digits of f t + phase / (2 pi)
+        "phase": Range(-1000.0, 1000.0),
+        "offset": Range(-10.0, 10.0),
+    }
+)
+"""Allowed amplitude (m), frequency (Hz), phase (rad) and offset (m) of the periodic roads."""
 
 _RISE_PER_TAU = 2.0 * math.log(3.0)
 
@@ -35,10 +51,8 @@ def _logistic_tail(x: Any, tau: float, ops: Any, before: bool) -> tuple[Any, Any
 def _check_periodic(road: Any) -> None:
     """Validate and normalise amplitude, frequency, phase, offset (and rise_time)."""
     owner = type(road).__name__
-    _set(road, "amplitude", _non_negative(owner, "amplitude", road.amplitude, "m"))
-    _set(road, "frequency", _positive(owner, "frequency", road.frequency, "Hz"))
-    _set(road, "phase", _real(owner, "phase", road.phase, "rad"))
-    _set(road, "offset", _real(owner, "offset", road.offset, "m"))
+    for name, unit in (("amplitude", "m"), ("frequency", "Hz"), ("phase", "rad"), ("offset", "m")):
+        _set(road, name, _bounded(owner, name, getattr(road, name), unit, PERIODIC_RANGES[name]))
     if hasattr(road, "rise_time") and road.rise_time is not None:
         limit = 0.25 / road.frequency
         allowed = f"None or in [0, {limit!r}) s (less than a quarter period, 1 / (4 frequency))"
@@ -73,13 +87,13 @@ class _EdgedRoad(Road):
     Parameters
     ----------
     amplitude : float
-        ``>= 0`` (m).
+        Within ``[0, 1]`` (m).
     frequency : float
-        ``> 0`` (Hz).
+        Within ``(0, 1000]`` (Hz).
     phase : float
-        (rad).
+        Within ``[-1000, 1000]`` (rad).
     offset : float
-        (m).
+        Within ``[-10, 10]`` (m).
     rise_time : float or None
         None or 0 for the exact road, else in ``(0, 1 / (4 frequency))`` (s).
     name : str
@@ -96,8 +110,15 @@ class _EdgedRoad(Road):
     rise_time: float | None = None
     name: str = "edged"
 
+    RANGES: ClassVar[Mapping[str, Range]] = PERIODIC_RANGES
+
     def __post_init__(self) -> None:
         _check_periodic(self)
+
+    @property
+    def highest_frequency(self) -> float:
+        """The fundamental ``frequency`` (Hz)."""
+        return self.frequency
 
     @property
     def integration_step_limit(self) -> float | None:
@@ -210,6 +231,14 @@ class _EdgedRoad(Road):
             for j in range(first, last + 1)
         )
 
+    def _jump_count(self, start: float, end: float) -> int:
+        if not self.exact:
+            return 0
+        tolerance = self._edge_tolerance
+        first = math.floor(self._edge_coordinate(start) + tolerance) + 1
+        last = math.ceil(self._edge_coordinate(end) - tolerance) - 1
+        return max(0, last - first + 1)
+
     def _pieces(self, start: float, end: float) -> tuple[tuple[float, float, int], ...]:
         if not self.exact:
             return ((start, end, 0),)
@@ -243,13 +272,13 @@ class Sine(Road):
     Parameters
     ----------
     amplitude : float
-        ``>= 0`` (m).
+        Within ``[0, 1]`` (m).
     frequency : float
-        ``> 0`` (Hz).
+        Within ``(0, 1000]`` (Hz).
     phase : float
-        (rad).
+        Within ``[-1000, 1000]`` (rad).
     offset : float
-        (m).
+        Within ``[-10, 10]`` (m).
     name : str
         Default ``"sine"``.
     """
@@ -262,8 +291,15 @@ class Sine(Road):
     offset: float = 0.0
     name: str = "sine"
 
+    RANGES: ClassVar[Mapping[str, Range]] = PERIODIC_RANGES
+
     def __post_init__(self) -> None:
         _check_periodic(self)
+
+    @property
+    def highest_frequency(self) -> float:
+        """``frequency`` (Hz)."""
+        return self.frequency
 
     @property
     def period(self) -> float:
