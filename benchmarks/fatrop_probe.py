@@ -233,7 +233,8 @@ def run(label: str, build, solve_kwargs: dict, J_function, repeat: int = 1) -> d
         if calls:
             record["function_seconds"] = sum(calls.values())
         if "N" in stats:
-            record["structure"] = f"N={stats['N']} nx={sorted(set(stats['nx']))} nu={sorted(set(stats['nu']))} ng={sorted(set(stats['ng']))}"
+            sizes = " ".join(f"{key}={sorted(set(stats[key]))}" for key in ("nx", "nu", "ng"))
+            record["structure"] = f"N={stats['N']} {sizes}"
         if "fatrop" in stats:
             fs = stats["fatrop"]
             record["fatrop_times"] = {k: round(float(v), 3) for k, v in fs.items() if k.endswith("time")}
@@ -268,7 +269,8 @@ def main() -> None:
     parser.add_argument("--problem", default="problems/paper.toml")
     parser.add_argument("--road", type=int, default=1, help="index of the road in the problem (default 1: square)")
     parser.add_argument("--max-iter", type=int, default=500)
-    parser.add_argument("--only", default="", help="comma list of runs: ref,ipopt-gn,ipopt-gn-nohess,ipopt-exact,fatrop-gn,fatrop-exact,fatrop-manual")
+    parser.add_argument("--only", default="", help="comma list of runs: ref, ipopt-gn, ipopt-gn-nohess, ipopt-exact, "
+                        "fatrop-gn, fatrop-exact, fatrop-manual")
     parser.add_argument("--fatrop-option", action="append", default=[], metavar="KEY=VALUE",
                         help="extra fatrop option (number or string), repeatable, e.g. mu_init=1e-1")
     parser.add_argument("--repeat", type=int, default=1, help="solves per solver, the fastest reported")

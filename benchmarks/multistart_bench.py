@@ -1,10 +1,14 @@
-"""Multistart benchmark: 32 starts of the article's case on 2 workers.
+"""Multistart benchmark: 64 starts of the article's case on 2 workers.
 
 Prints wall time, starts per minute, failures and distinct optima (exploring
 and refined), beside one plain identification from the problem's own guess run
 in the same process as the baseline. Run from the repository root:
 
-    python benchmarks/multistart_bench.py [--starts 32] [--workers 2] [--seed 0]
+    python benchmarks/multistart_bench.py [--starts 64] [--workers 2] [--seed 0]
+
+Target (performance issue, the 2-core CI machine): 64 starts plus the guess in
+under 60 s, failures counted as before. The development machine runs this problem
+about 3.1 times slower than CI; the line printed says which machine it was met on.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from airspring.fit.multistart import multistart
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--starts", type=int, default=32)
+    parser.add_argument("--starts", type=int, default=64)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", help="write the figures to this file")
@@ -53,7 +57,7 @@ def main() -> None:
         "best_objective": None if run.best is None else run.best.objective,
         "single_objective": single.objective,
         "single_seconds": single_seconds,
-        "target_met": wall < 180.0,
+        "target_met": wall < 60.0,
     }
     print(f"wall {wall:.1f} s for {len(run.outcomes)} starts ({figures['starts_per_minute']:.1f} starts/min; "
           f"median {figures['median_start_seconds']:.1f} s per exploring start)")
@@ -67,7 +71,8 @@ def main() -> None:
     if best is not None:
         print(f"best multistart J = {best:.6e} against {single.objective:.6e} from the guess alone "
               f"({(best / single.objective - 1) * 100:+.3f} %)")
-    print(f"target: 32 starts in under 3 minutes: {'met' if figures['target_met'] else 'NOT met'}")
+    print(f"target: {arguments.starts} starts + the guess in under 60 s on 2 workers: "
+          f"{'met' if figures['target_met'] else 'NOT met'} on this machine ({wall:.1f} s)")
     if arguments.json:
         with open(arguments.json, "w") as stream:
             json.dump(figures, stream, indent=1)

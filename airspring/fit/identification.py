@@ -395,10 +395,10 @@ class _Solvers:
         return ("gauss-newton", "exact") if self.problem.solver.hessian == "gauss-newton" else ("exact",)
 
     def gauss_newton_budget(self) -> int:
-        """Iterations of a Gauss-Newton attempt: ``gauss_newton_max_iter``, at most a third of
+        """Iterations of a Gauss-Newton attempt: ``gauss_newton_max_iter``, at most half of
         ``max_iter``, so that a start that fails both ways costs ``max_iter`` in all."""
         settings = self.problem.solver
-        return max(min(settings.gauss_newton_max_iter, settings.max_iter // 3), 1)
+        return max(min(settings.gauss_newton_max_iter, settings.max_iter // 2), 1)
 
     def get(self, hessian: str, *, warm: bool) -> Any:
         key = (hessian, warm)
