@@ -42,6 +42,8 @@ __all__ = [
     "COEFFICIENTS",
     "GENSYS_STATES",
     "GENSYS_OUTPUTS",
+    "POLYTROPIC_STATES",
+    "POLYTROPIC_OUTPUTS",
     "TABLE1_BOX",
     "GRAVITY",
 ]
@@ -122,6 +124,20 @@ _ALL: tuple[Quantity, ...] = (
     _q("suspension_deflection", "m", "Suspension deflection z_s - z_u, extension positive", "d"),
     _q("tyre_force", "N", "Tyre force, dynamic part, positive when the tyre is stretched", "F_t"),
     _q("air_spring_force", "N", "Air-spring force C_z1 d + C_z2 (d - w), dynamic part", "F_a"),
+    # -- the polytropic two-volume air spring (model.md section 8)
+    _q("pipe_air_displacement", "m", "Displacement of the surge pipe's air column from bag to reservoir "
+       "(A_s x_p is the air volume, at the static density, moved out of the bag)", "x_p"),
+    _q("pipe_air_velocity", "m/s", "Velocity of the surge pipe's air column, from bag to reservoir", "x_p'"),
+    _q("pipe_air_acceleration", "m/s^2", "Acceleration of the surge pipe's air column, from bag to reservoir", "x_p''"),
+    _q("suspension_travel", "m", "Suspension travel z_s - z_u from static equilibrium (the deflection d), extension positive",
+       "d"),
+    _q("bag_volume_ratio", "1", "Bag volume over its rest value, (V_b + A_e d) / V_b; the model needs it > 0", "V_b(d) / V_b"),
+    _q("bag_mass_ratio", "1", "Air mass in the bag over its rest value, (V_b - A_s x_p) / V_b; the model needs it > 0",
+       "(V_b - A_s x_p) / V_b"),
+    _q("reservoir_mass_ratio", "1", "Air mass in the reservoir over its rest value, (V_r + A_s x_p) / V_r; the model "
+       "needs it > 0", "(V_r + A_s x_p) / V_r"),
+    _q("bag_pressure", "Pa", "Absolute pressure in the bag, p_i ((V_b - A_s x_p) / (V_b + A_e d))^n", "p_b"),
+    _q("reservoir_pressure", "Pa", "Absolute pressure in the reservoir, p_i ((V_r + A_s x_p) / V_r)^n", "p_r"),
     # -- the passive quarter car (model.md section 1; Table 2)
     _q("sprung_mass", "kg", "Sprung (body) mass of the quarter car", "m_s", **_MASS),
     _q("unsprung_mass", "kg", "Unsprung (wheel) mass", "m_u", **_MASS),
@@ -304,6 +320,25 @@ GENSYS_STATES: Final = (
     "internal_velocity",
 )
 GENSYS_OUTPUTS: Final = (*PASSIVE_OUTPUTS, "internal_displacement", "air_spring_force")
+#: The polytropic two-volume car (model.md section 8): the GENSYS car's states with the pipe's
+#: air column ``x_p`` in place of the internal coordinate ``w = -x_p / k``.
+POLYTROPIC_STATES: Final = (
+    "body_displacement",
+    "wheel_displacement",
+    "pipe_air_displacement",
+    "body_velocity",
+    "wheel_velocity",
+    "pipe_air_velocity",
+)
+POLYTROPIC_OUTPUTS: Final = (
+    *GENSYS_OUTPUTS,
+    "suspension_travel",
+    "bag_volume_ratio",
+    "bag_mass_ratio",
+    "reservoir_mass_ratio",
+    "bag_pressure",
+    "reservoir_pressure",
+)
 
 #: The article's Table 1 box, the default search box of the design (pressure absolute, Pa).
 TABLE1_BOX: Final[Mapping[str, tuple[float, float]]] = MappingProxyType(
@@ -320,7 +355,7 @@ TABLE1_BOX: Final[Mapping[str, tuple[float, float]]] = MappingProxyType(
 
 def _check() -> None:
     groups = (INPUTS, PASSIVE_STATES, PASSIVE_PARAMETERS, PASSIVE_OUTPUTS, DESIGN_PARAMETERS, CONSTANTS, COEFFICIENTS,
-              GENSYS_STATES, GENSYS_OUTPUTS, tuple(TABLE1_BOX))
+              GENSYS_STATES, GENSYS_OUTPUTS, POLYTROPIC_STATES, POLYTROPIC_OUTPUTS, tuple(TABLE1_BOX))
     missing = sorted({n for group in groups for n in group} - set(QUANTITIES))
     if missing:  # pragma: no cover - a programming error caught at import
         raise RuntimeError(f"airspring.registry: names without a quantity: {', '.join(missing)}")
