@@ -506,5 +506,10 @@ def _identify_once(
             "n_constraints": transcription.n_g,
             "state_scale": dict(zip(transcription.air_model.states, transcription.scale_of(p).tolist())),
             "initial_design": guess,
+            # The multipliers of the scaled design's bounds, CasADi's convention: grad f + lam_x +
+            # J^T lam_g = 0, so lam_x = -d objective / d theta at an active bound: positive at an
+            # upper bound, negative at a lower one, zero inside the box.
+            "design_bound_multipliers": dict(zip(DESIGN_PARAMETERS,
+                                                 np.array(solution["lam_x"]).ravel()[: transcription.n_theta].tolist())),
         },
     )
