@@ -395,13 +395,15 @@ def test_paper_estimate_matches_the_real_nlp():
 
 
 @pytest.mark.parametrize(
-    ("degree", "grading", "static_load"), [(4, 1.0, False), (2, 1.0, True), (3, 1.7, False), (1, 1.2, False)]
+    ("degree", "grading", "static_load", "model"),
+    [(4, 1.0, False, "gensys"), (2, 1.0, True, "gensys"), (3, 1.7, False, "gensys"), (1, 1.2, False, "gensys"),
+     (4, 1.0, False, "polytropic"), (2, 1.3, True, "polytropic")],
 )
-def test_estimate_of_nonzeros_is_exact(degree, grading, static_load):
+def test_estimate_of_nonzeros_is_exact(degree, grading, static_load, model):
     import casadi as ca
 
     problem = load_problem(None).with_options(horizon=1.5, mesh={"degree": degree, "grading": grading},
-                                              static_load=static_load)
+                                              static_load=static_load, air_spring_model=model)
     estimate = estimate_size(problem)
     nlp = real_nlp(problem)
     assert (estimate.variables, estimate.constraints) == (nlp.n_x_nlp, nlp.n_g)

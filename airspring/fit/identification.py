@@ -190,11 +190,14 @@ def solver_options(problem: Problem, transcription: Transcription, **extra: Any)
 
 def models(problem: Problem) -> tuple[Model, Model]:
     """The passive car (exact: its target is marched, never smoothed) and the air car the NLP
-    collocates (smooth, in the coefficient parametrisation)."""
-    return (
-        build_passive_quarter_car(smoothing="exact"),
-        build_air_quarter_car(problem.constants, smoothing="smooth", parametrisation="coefficients"),
-    )
+    collocates (smooth): GENSYS in the coefficient parametrisation, or the polytropic car
+    (``problem.air_spring_model``) in the design's."""
+    passive = build_passive_quarter_car(smoothing="exact")
+    if problem.air_spring_model == "polytropic":
+        from airspring.physics.polytropic import build_polytropic_quarter_car
+
+        return passive, build_polytropic_quarter_car(problem.constants, smoothing="smooth")
+    return passive, build_air_quarter_car(problem.constants, smoothing="smooth", parametrisation="coefficients")
 
 
 def _stage_record(label: str, width: float, ips: float, stats: dict[str, Any], solution: dict[str, Any], seconds: float) -> dict[str, Any]:

@@ -179,7 +179,7 @@ class Transcription:
         eps = ca.MX.sym("eps")
         vehicle = ca.MX.sym("vehicle", len(VEHICLE_PARAMETERS))
         scale = ca.MX.sym("scale", n_x)
-        coefficient_scale = ca.MX.sym("coefficient_scale", len(RESPONSE_COEFFICIENTS))
+        coefficient_scale = ca.MX.sym("coefficient_scale", len(self.carried_names))
         design = problem.design.from_unit(theta)
         design_scaled = self.response(design) / coefficient_scale
 
@@ -198,7 +198,7 @@ class Transcription:
             n, label = data.mesh.n_intervals, data.case.name
             start = ca.MX.sym(f"{label}_start", n_x, n)
             points = ca.MX.sym(f"{label}_points", n_x, n * degree)
-            carried = ca.MX.sym(f"{label}_coefficients", len(RESPONSE_COEFFICIENTS), n)
+            carried = ca.MX.sym(f"{label}_coefficients", len(self.carried_names), n)
             p = ca.vertcat(carried * ca.repmat(coefficient_scale, 1, n), ca.repmat(vehicle, 1, n))
             kicks = jump_kicks(air_model, data.mesh, p) / ca.repmat(scale, 1, n - 1)
             residual, continuity = collocation_equations(step, data.mesh, data.inputs, start, points, p, eps, scale, kicks)
@@ -263,8 +263,18 @@ class Transcription:
 
     # -- the data-dependent numbers -------------------------------------------
 
+    @property
+    def carried_names(self) -> tuple[str, ...]:
+        """The air car's own parameters, carried per interval: GENSYS's four response
+        coefficients, or the polytropic car's six design parameters (it sees them
+        otherwise than through the four: docs/model.md section 8)."""
+        return DESIGN_PARAMETERS if self.problem.air_spring_model == "polytropic" else RESPONSE_COEFFICIENTS
+
     def response(self, design: Mapping[str, Any]) -> Any:
-        """``(C_z1, C_z2, M, b_z)`` of a design (numbers or symbols), as a column."""
+        """The carried parameters of a design (numbers or symbols), as a column:
+        ``(C_z1, C_z2, M, b_z)`` for GENSYS, the design itself for the polytropic car."""
+        if self.problem.air_spring_model == "polytropic":
+            return ca.vertcat(*[design[name] for name in DESIGN_PARAMETERS])
         values = coefficient_expressions(design, self.problem.constants)
         return ca.vertcat(*[values[c] for c in RESPONSE_COEFFICIENTS])
 

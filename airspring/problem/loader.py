@@ -27,7 +27,15 @@ from airspring.problem.parameter_sets import (
     load_vehicle,
     quarter_car_parameters,
 )
-from airspring.problem.problem import SCALINGS, DesignSpace, MeasuredTarget, Problem, RoadCase, check_road_names
+from airspring.problem.problem import (
+    AIR_SPRING_MODELS,
+    SCALINGS,
+    DesignSpace,
+    MeasuredTarget,
+    Problem,
+    RoadCase,
+    check_road_names,
+)
 from airspring.problem.schema import Field, Section, display_path, load_toml, render_markdown, validate
 from airspring.registry import TABLE1_BOX, field, meaning, symbol
 from airspring.roads import JUMP_TOLERANCE, CsvRoad, road_from_spec
@@ -110,8 +118,14 @@ PASSIVE_SECTION = Section(
 
 AIR_SPRING_SECTION = Section(
     "air_spring",
-    "The air spring's constants (model.md section 2).",
-    (Field("constants", "", "Built-in constants name or a path relative to the problem file.", kind=str, default="air_spring_constants"),),
+    "The air spring: which model is identified, and its constants (model.md sections 2 and 8).",
+    (
+        Field("constants", "", "Built-in constants name or a path relative to the problem file.", kind=str,
+              default="air_spring_constants"),
+        Field("model", "", "The air spring identified: GENSYS (model.md section 2, the article's) or the polytropic "
+              "two-volume spring (section 8, physical at large strokes).", kind=str, default="gensys",
+              choices=AIR_SPRING_MODELS),
+    ),
 )
 
 DESIGN_SECTION = Section(
@@ -516,6 +530,7 @@ def load_problem(path: str | Path | None = None) -> Problem:
         static_load=design["static_load"],
         multistart=from_table(MultistartSettings, values["multistart"]),
         limits=from_table(LimitSettings, values["limits"]),
+        air_spring_model=values["air_spring"]["model"],
     )
     check_size(problem)
     return problem

@@ -110,6 +110,10 @@ def check_road_names(entries: Sequence[tuple], source: str) -> None:
         seen[folded] = (key, str(name), defaulted)
 
 
+#: The air-spring models a problem may identify (``[air_spring] model``).
+AIR_SPRING_MODELS = ("gensys", "polytropic")
+
+
 @dataclass(frozen=True, eq=False)
 class MeasuredTarget:
     """A measured body displacement (m) at sample times (s), to fit instead of a model."""
@@ -228,6 +232,9 @@ class Problem:
         and how many of the best distinct optima are refined.
     limits : LimitSettings
         The largest problem accepted when loaded (:mod:`airspring.problem.size`).
+    air_spring_model : {"gensys", "polytropic"}
+        The air spring the design is identified for: GENSYS (model.md section 2,
+        the article's) or the polytropic two-volume spring (section 8).
     static_load : bool
         Enforce ``(p_i - p_atm) A_e = m_s g`` (the bag carries the body); the
         identification then also solves the free case and reports the difference.
@@ -248,8 +255,12 @@ class Problem:
     static_load: bool = False
     multistart: MultistartSettings = field(default_factory=MultistartSettings)
     limits: LimitSettings = field(default_factory=LimitSettings)
+    air_spring_model: str = "gensys"
 
     def __post_init__(self) -> None:
+        if self.air_spring_model not in AIR_SPRING_MODELS:
+            raise ProblemError(f"air_spring.model in {self.source} must be one of {', '.join(AIR_SPRING_MODELS)}; "
+                               f"got {self.air_spring_model!r}")
         for name, cls in SETTINGS_TABLES.items():
             object.__setattr__(self, name, coerce(cls, getattr(self, name), source=self.source, error=ProblemError))
         if not self.roads:

@@ -74,15 +74,19 @@ BYTES_PER_SAMPLE = 250
 #: Memory assumed when the machine's cannot be read (bytes).
 FALLBACK_MACHINE_MEMORY = 8_000_000_000
 
-# the air car of the NLP (airspring.physics.gensys, parametrisation "coefficients")
+# the air car of the NLP: GENSYS (airspring.physics.gensys, parametrisation "coefficients")
+# or the polytropic car (airspring.physics.polytropic); both have six states
 _STATES = len(GENSYS_STATES)
-_COEFFICIENTS = len(RESPONSE_COEFFICIENTS)
 _DESIGN = len(DESIGN_PARAMETERS)
-#: Jacobian nonzeros of one collocation point beyond the collocation matrix's: the
-#: other states and the coefficients in the air car's right-hand side.
-_POINT_COUPLING = 19
-#: Jacobian nonzeros of the first interval's ties of the carried coefficients to the design.
-_FIRST_TIE = 24
+#: Per air-spring model: the parameters carried per interval (GENSYS's four
+#: coefficients, the polytropic car's six design parameters); the Jacobian
+#: nonzeros of one collocation point beyond the collocation matrix's (the other
+#: states and the carried parameters in the right-hand side); and those of the
+#: first interval's ties of the carried parameters to the design. Counted on
+#: the NLPs as built (tests/test_input_limits.py checks them).
+_CARRIED = {"gensys": len(RESPONSE_COEFFICIENTS), "polytropic": len(DESIGN_PARAMETERS)}
+_POINT_COUPLING = {"gensys": 19, "polytropic": 28}
+_FIRST_TIE = {"gensys": 24, "polytropic": 12}
 #: Jacobian nonzeros of the static-load constraint: it holds the initial pressure and the bag diameter.
 _STATIC_LOAD = 2
 #: Jumps beyond which a road's pieces are not listed but taken as equal.
@@ -202,11 +206,11 @@ def estimate_size(problem: Any, *, intervals_per_second: float | None = None) ->
     mesh = problem.mesh
     rate = float(mesh.intervals_per_second if intervals_per_second is None else intervals_per_second)
     degree = int(mesh.degree)
-    per_interval = _STATES * (degree + 1) + _COEFFICIENTS
-    nonzeros_per_interval = (
-        _STATES * degree * (degree + 1) + _POINT_COUPLING * degree + _STATES * (degree + 2) + 2 * _COEFFICIENTS
-    )
-    nonzeros_at_the_ends = _FIRST_TIE - _STATES * (degree + 2) - 2 * _COEFFICIENTS
+    model = problem.air_spring_model
+    carried, coupling = _CARRIED[model], _POINT_COUPLING[model]
+    per_interval = _STATES * (degree + 1) + carried
+    nonzeros_per_interval = _STATES * degree * (degree + 1) + coupling * degree + _STATES * (degree + 2) + 2 * carried
+    nonzeros_at_the_ends = _FIRST_TIE[model] - _STATES * (degree + 2) - 2 * carried
     roads: list[RoadSize] = []
     for case in problem.roads:
         jumps, intervals = _mesh_count(case.road, horizon, rate, mesh.smooth_intervals_per_second, mesh.grading)
