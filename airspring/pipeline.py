@@ -8,13 +8,23 @@ returns. The command line (:mod:`airspring.cli.identify`) only parses, prints
 and writes; every decision is here, so a script gets the same answer.
 
 Exit codes: :data:`EXIT_SUCCESS` (0); :data:`EXIT_NOT_CONVERGED` (1: Ipopt did
-not converge, the integrator did not confirm the fit, or a requested
-equivalent design does not exist); :data:`EXIT_BAD_INPUT` (2); and
-:data:`EXIT_INTERRUPTED` (130: a multistart stopped by Ctrl-C or SIGTERM).
+not converge, the integrator did not confirm the fit or could not simulate a
+road, or a requested equivalent design does not exist or could not be
+computed); :data:`EXIT_BAD_INPUT` (2); and :data:`EXIT_INTERRUPTED` (130: a
+multistart stopped by Ctrl-C or SIGTERM).
+
+Nothing found is lost: :func:`check_options` refuses what can be refused
+before any solve (equivalent-design requests outside the box, an unreachable
+Dask scheduler); an error while the fit is built or solved is re-raised with
+the problem's inputs in its message (:func:`given_text`); after the fit, a
+part that fails (a road the integrator cannot follow, an analysis) is recorded
+in :attr:`RunReport.failures` and in ``result.json``, and the fit is written
+all the same.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -30,6 +40,9 @@ __all__ = [
     "RunOptions",
     "RunReport",
     "run",
+    "check_options",
+    "given_text",
+    "with_context",
     "EXIT_SUCCESS",
     "EXIT_NOT_CONVERGED",
     "EXIT_BAD_INPUT",
@@ -53,6 +66,9 @@ class RunOptions:
         Compute the identifiability report (always done with a multistart).
     equivalent : sequence of (criterion, value)
         Equivalent-design requests, as :func:`airspring.analysis.equivalent.parse_request` gives them.
+    problem_file : str, optional
+        The problem's file (absolute), recorded in a multistart's settings so that
+        ``--resume DIR`` alone finds it.
     """
 
     starts: int = 0
@@ -62,6 +78,7 @@ class RunOptions:
     resume: Path | None = None
     identifiability: bool = False
     equivalent: Sequence[tuple[str, Any]] = ()
+    problem_file: str | None = None
 
     @property
     def multistart(self) -> bool:
@@ -79,6 +96,8 @@ class RunReport:
     identifiability: Any = None
     equivalents: list[tuple[Any, dict[str, float] | None]] = field(default_factory=list)
     document: dict[str, Any] = field(default_factory=dict)
+    #: Parts after the fit that failed (an analysis, the figures), one sentence each.
+    problems: list[str] = field(default_factory=list)
 
     @property
     def interrupted(self) -> bool:
@@ -100,16 +119,38 @@ class RunReport:
             return ["no refined optimum converged; see multistart.json"]
         if not self.result.success:
             return [f"Ipopt did not converge ({self.result.status}); outputs are marked NOT CONVERGED"]
+        reasons = []
         if not self.validated:
-            return ["the integrator did not confirm the collocation fit (see above)"]
-        return [f"no equivalent design for {found.criterion}: {found.message}" for found, _ in self.equivalents
-                if not found.success]
+            from airspring.analysis.validation import validation_passed
+
+            detail = "; ".join(validation_passed(self.result, self.checks)[1])
+            reasons.append(f"the integrator did not confirm the collocation fit ({detail})")
+        reasons += [f"check road {c.name!r} not checked: {c.failure}" for c in self.checks
+                    if c.failure is not None and not c.fitted]
+        reasons += [f"no equivalent design for {found.criterion}: {found.message}" for found, _ in self.equivalents
+                    if not found.success]
+        return reasons + list(self.problems)
 
     @property
     def exit_code(self) -> int:
         if self.interrupted:
             return EXIT_INTERRUPTED
         return EXIT_NOT_CONVERGED if self.failures else EXIT_SUCCESS
+
+
+def die_with_parent() -> None:
+    """In a worker process: be killed when the process that started it dies (Linux), so that a
+    run killed by SIGKILL leaves no worker behind to write into its folder."""
+    import ctypes
+    import signal
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # pragma: no cover - not glibc
+        pass
 
 
 def helper_process() -> Any:
@@ -125,7 +166,81 @@ def helper_process() -> Any:
 
     if not sys.platform.startswith("linux"):
         return None
-    return concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("fork"))
+    return concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("fork"),
+                                                  initializer=die_with_parent)
+
+
+def _number(value: Any) -> str:
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, (int, float)):
+        return f"{value:g}"
+    return repr(value)
+
+
+def _road_text(road: Any) -> str:
+    """``sine (amplitude = 0.1, frequency = 1, ...)``: the settings of a road, for a message."""
+    parts = []
+    if dataclasses.is_dataclass(road):
+        for item in dataclasses.fields(road):
+            value = getattr(road, item.name, None)
+            if item.name in ("name",) or item.name.startswith("_") or value is None or not item.repr:
+                continue
+            if isinstance(value, (bool, int, float, str)):
+                parts.append(f"{item.name} = {_number(value)}")
+    name = getattr(road, "name", type(road).__name__)
+    kind = getattr(road, "kind", type(road).__name__)
+    if kind != name:
+        parts.insert(0, f"kind {kind}")
+    return f"{name} ({', '.join(parts)})"
+
+
+def given_text(problem: Problem) -> str:
+    """What the problem gives, in one line: horizon, roads, checks and the passive car, for an error message."""
+    from airspring.registry import unit
+
+    roads = "; ".join(_road_text(case.road) for case in problem.roads)
+    text = f"given: horizon = {problem.horizon:g} s; roads: {roads}"
+    if problem.checks:
+        text += "; checks: " + "; ".join(_road_text(road) for road in problem.checks)
+    passive = ", ".join(f"{n} = {float(v):g} {unit(n)}".rstrip() for n, v in problem.passive_parameters.items())
+    return text + f"; passive: {passive}"
+
+
+def with_context(error: Exception, text: str) -> Exception:
+    """An exception of the same class (when it can be made) whose message is ``text``."""
+    try:
+        made = type(error)(text)
+    except Exception:  # an exception class that takes other arguments
+        from airspring.errors import AirspringError
+
+        made = AirspringError(text)
+    return made
+
+
+def check_options(problem: Problem, options: RunOptions, *, scheduler_timeout: float | None = 5.0) -> None:
+    """Refuse, before any solve, what ``options`` ask that cannot be done for ``problem``.
+
+    Every equivalent-design request is checked against the problem (parameter
+    names, held values inside the box); with a multistart on a Dask scheduler,
+    the scheduler must answer within ``scheduler_timeout`` seconds (None: not
+    checked); the horizon must hold two samples of the integrator's check.
+    Raises an :class:`~airspring.errors.AirspringError` naming the option.
+    """
+    from airspring.analysis.equivalent import check_request
+    from airspring.errors import ProblemError
+    from airspring.numerics import sample_grid
+
+    step = problem.validation.sample_step
+    if sample_grid(problem.horizon, step).size < 2:
+        raise ProblemError(f"horizon = {problem.horizon:g} s in {problem.source} is too short for the integrator's check on "
+                           f"its grid of validation.sample_step = {step:g} s: allowed horizon >= {step / 2:g} s")
+    for criterion, value in options.equivalent:
+        check_request(criterion, value, problem)
+    if options.multistart and options.scheduler is not None and scheduler_timeout is not None:
+        from airspring.fit.multistart import check_scheduler
+
+        check_scheduler(options.scheduler, timeout=scheduler_timeout)
 
 
 def _warm_up() -> None:
@@ -162,25 +277,54 @@ def run(
     progress : callable, optional
         Receives a multistart's progress (done, total, best objective, failures).
     write : bool
-        Write the outputs (CSVs, figures, ``result.json`` last) into ``folder``.
+        Write the outputs (``multistart.json``, CSVs, figures, ``result.json`` last) into
+        ``folder``, after removing the temporary files a killed run left for them.
     """
     options = RunOptions() if options is None else options
+    check_options(problem, options, scheduler_timeout=None)
+    if write and folder is not None:
+        from airspring.output.files import output_names
+        from airspring.storage import remove_stale_temporaries
+
+        remove_stale_temporaries(folder, output_names(problem) + ["multistart.json"])
     helper = None if options.multistart else helper_process()
     try:
         report = _run(problem, options, folder, printer, progress, helper)
+        if report.result is not None:
+            report.document["failures"] = report.failures
+        if write and report.multistart is not None:
+            from airspring.storage import dumps_strict, write_atomic
+
+            write_atomic(Path(folder) / "multistart.json", dumps_strict(report.multistart.to_dict()))
         if write and report.result is not None:
             from airspring.output.files import write_outputs
 
-            write_outputs(folder, report.result, report.checks, report.document, executor=helper)
+            report.problems += write_outputs(folder, report.result, report.checks, report.document, executor=helper)
         return report
     finally:
         if helper is not None:
             helper.shutdown(wait=False, cancel_futures=True)
 
 
+def _after_fit(report: RunReport, part: str, compute: Callable[[], Any]) -> Any:
+    """``compute()``, or None with the failure recorded: a part after the fit never costs the fit."""
+    from airspring.errors import AirspringError
+
+    try:
+        return compute()
+    except Exception as error:  # an AirspringError, or unforeseen: the fit is kept either way
+        text = " ".join(str(error).split())
+        if not isinstance(error, AirspringError):
+            text = f"{type(error).__name__}: {text}"
+        report.problems.append(f"{part} failed: {text}")
+        report.document.setdefault("failed_parts", {})[part] = text
+        return None
+
+
 def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Callable[[str], None] | None,
          progress: Callable[[int, int, float | None, int], None] | None, helper: Any) -> RunReport:
     from airspring.analysis.validation import reference_simulations, validate_result
+    from airspring.errors import AirspringError
     from airspring.fit.identification import identify
     from airspring.output.document import result_document
 
@@ -200,31 +344,56 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
             folder=folder,
             resume=options.resume,
             progress=progress,
+            problem_file=options.problem_file,
         )
         if report.interrupted or report.multistart.best is None:
             return report
         report.result = report.multistart.best
     else:
-        report.result = identify(problem, printer=printer)
+        try:
+            report.result = identify(problem, printer=printer)
+        except AirspringError as error:
+            message = " ".join(str(error).split())
+            raise with_context(error, f"{problem.source}: the identification could not be built or solved: {message}; "
+                                      f"{given_text(problem)}") from error
     result = report.result
     clock = time.perf_counter()
-    report.checks = validate_result(result, references=None if references is None else references.result(),
-                                    executor=helper)
-    report.timing = {**result.timing, "validate": time.perf_counter() - clock}
-    report.document = result_document(result, report.checks, report.timing)
+    known = None
+    if references is not None:
+        try:
+            known = references.result()
+        except Exception:  # the helper is gone (killed, out of memory): simulate here instead
+            known = None
+    try:
+        report.checks = validate_result(result, references=known, executor=helper)
+        report.timing = {**result.timing, "validate": time.perf_counter() - clock}
+        report.document = result_document(result, report.checks, report.timing)
+    except Exception as error:  # unforeseen, after the fit: keep the fit, say what failed
+        report.checks = ()
+        report.timing = {**result.timing, "validate": time.perf_counter() - clock}
+        report.document = result_document(result, (), report.timing)
+        report.problems.append(f"the integrator's check failed ({type(error).__name__}: {' '.join(str(error).split())}); "
+                               "result.json holds the fit without it")
     if result.success and (options.identifiability or report.multistart is not None):
         from airspring.analysis.identifiability import identifiability_report
 
-        report.identifiability = identifiability_report(result)
-        report.document["identifiability_report"] = report.identifiability.to_dict()
+        report.identifiability = _after_fit(report, "identifiability", lambda: identifiability_report(result))
+        if report.identifiability is not None:
+            report.document["identifiability_report"] = report.identifiability.to_dict()
     if result.success and options.equivalent:
         from airspring.analysis.equivalent import equivalent_designs, response_check
 
         report.document["equivalent"] = []
         for criterion, value in options.equivalent:
-            found = equivalent_designs(result.coefficients, problem, criterion=criterion, value=value, start=result.design)
+            found = _after_fit(report, f"equivalent design {criterion}", lambda c=criterion, v=value: equivalent_designs(
+                result.coefficients, problem, criterion=c, value=v, start=result.design))
+            if found is None:
+                continue
             entry = found.to_dict()
-            difference = response_check(result, found) if found.success else None
+            difference = None
+            if found.success:
+                difference = _after_fit(report, f"response check of the equivalent design {criterion}",
+                                        lambda f=found: response_check(result, f))
             if difference is not None:
                 entry["response_difference"] = difference
             report.equivalents.append((found, difference))

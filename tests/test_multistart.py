@@ -87,7 +87,7 @@ def test_multistart_finds_the_known_optimum_and_never_takes_a_failure(synthetic,
         assert_allclose(run.best.coefficients[name], truth[name], rtol=0.03, err_msg=name)
     assert run.optima[0].objective == pytest.approx(run.best.objective, rel=1e-12)
     saved = sorted(p.name for p in (tmp_path / "starts").iterdir())
-    assert saved == ["start_000.json", "start_001.json", "start_002.json"]
+    assert saved == ["settings.json", "start_000.json", "start_001.json", "start_002.json"]
     document = run.to_dict()
     assert document["failures"] == [{"index": 1, "status": "Injected_Failure", "message": "injected by the test"}]
 

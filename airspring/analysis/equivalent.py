@@ -76,6 +76,7 @@ __all__ = [
     "EquivalentDesign",
     "equivalent_designs",
     "parse_request",
+    "check_request",
     "response_check",
     "static_load_mismatch",
 ]
@@ -211,20 +212,52 @@ def parse_request(text: str) -> tuple[str, Any]:
         return request, None
     if "=" not in request:
         raise ProblemError(
-            f"equivalent-design request must be one of {', '.join(c for c in CRITERIA if c != 'hold')} "
-            f"or NAME=VALUE with NAME one of {', '.join(DESIGN_PARAMETERS)}; got {text!r}"
+            f"--equivalent {text!r}: a request must be one of {', '.join(c for c in CRITERIA if c != 'hold')} "
+            f"or NAME=VALUE with NAME one of {', '.join(DESIGN_PARAMETERS)}"
         )
     held = {}
     for part in request.split(","):
         name, _, number = part.partition("=")
         name = name.strip()
+        if name not in DESIGN_PARAMETERS:
+            raise ProblemError(
+                f"--equivalent {text!r}: the held parameter must be one of {', '.join(DESIGN_PARAMETERS)}; got {name!r}"
+            )
+        if name in held:
+            raise ProblemError(f"--equivalent {text!r}: {name} is held twice")
         try:
             held[name] = float(number)
         except ValueError:
             raise ProblemError(
-                f"equivalent-design request {text!r}: {name} needs a number in {UNITS.get(name, 'SI')}; got {number!r}"
+                f"--equivalent {text!r}: {name} needs a number in {UNITS.get(name, 'SI')}; got {number.strip()!r}"
             ) from None
+        if not math.isfinite(held[name]):
+            raise ProblemError(f"--equivalent {text!r}: {name} must be a finite number in {UNITS[name]}; got {number.strip()!r}")
+    if len(held) > 2:
+        raise ProblemError(
+            f"--equivalent {text!r}: one or two design parameters can be held (the family of equivalent designs has two); "
+            f"got {len(held)}"
+        )
     return "hold", held
+
+
+def request_text(criterion: str, value: Any) -> str:
+    """A request as written on the command line (the inverse of :func:`parse_request`)."""
+    if criterion != "hold" or not isinstance(value, Mapping):
+        return str(criterion) if value is None else f"{criterion}:{value!r}"
+    return ",".join(f"{n}={v:g}" if isinstance(v, (int, float)) else f"{n}={v!r}" for n, v in value.items())
+
+
+def check_request(criterion: str, value: Any, problem: Problem) -> None:
+    """Refuse, before any solve, a request that :func:`equivalent_designs` would refuse for ``problem``:
+    an unknown criterion, or held values that are not design parameters or lie outside the problem's box."""
+    label = request_text(criterion, value)
+    if criterion not in CRITERIA:
+        raise ProblemError(f"--equivalent {label!r}: the criterion must be one of {', '.join(CRITERIA)}")
+    try:
+        _held_values(criterion, value, problem)
+    except ProblemError as error:
+        raise ProblemError(f"--equivalent {label!r}: {error} (design box of {problem.source})") from None
 
 
 def _held_values(criterion: str, value: Any, problem: Problem) -> dict[str, float]:

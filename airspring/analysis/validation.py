@@ -10,6 +10,12 @@ Two gaps are reported per road:
   between collocation and the exact integrated model (all approximations);
 * ``smoothing_effect``: the same between the integrated smooth model (at the
   final ``eps``) and the exact one, i.e. the stand-ins' share of it.
+
+A road the integrator cannot follow (CVODES raises, e.g. a random road driven
+at an absurd speed) does not stop the check of the others: its
+:class:`RoadValidation` carries the reason in ``failure``, its numbers are NaN
+or None, and :func:`validation_passed` counts a failed fitted road as not
+confirmed.
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from airspring.analysis.simulation import Trajectory, simulate
+from airspring.errors import AirspringError
 from airspring.fit.identification import IdentificationResult
 from airspring.numerics import sample_grid, trapezoid_mean_square
 from airspring.physics.gensys import build_air_quarter_car
@@ -29,6 +36,7 @@ from airspring.physics.quarter_car import build_passive_quarter_car
 
 __all__ = [
     "RoadValidation",
+    "IntegratorFailure",
     "validate_result",
     "reference_simulations",
     "air_simulation",
@@ -41,9 +49,36 @@ __all__ = [
 NRMSE_AGREEMENT = 0.02
 
 
+@dataclass(frozen=True)
+class IntegratorFailure:
+    """A simulation of one road that the integrator could not do (in place of its :class:`Trajectory`)."""
+
+    road: str
+    car: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"the integrator could not simulate the {self.car} car on road {self.road!r}: {' '.join(self.message.split())}"
+
+
+def _failure_text(failures: Sequence[IntegratorFailure]) -> str | None:
+    """The failures of one road in a sentence, the cars that failed for one reason together."""
+    if not failures:
+        return None
+    reasons: dict[str, list[str]] = {}
+    for failure in failures:
+        reasons.setdefault(" ".join(failure.message.split()), []).append(failure.car)
+    return "; ".join(f"the integrator could not simulate the {' and the '.join(cars)} car{'s' if len(cars) > 1 else ''}: "
+                     f"{reason}" for reason, cars in reasons.items())
+
+
 @dataclass(frozen=True, eq=False)
 class RoadValidation:
-    """Integrator check of one road (lengths in m)."""
+    """Integrator check of one road (lengths in m).
+
+    ``failure`` is None, or why the road could not be checked (the metrics are
+    then NaN, the gaps None, and ``air`` None when the air car's simulation failed).
+    """
 
     name: str
     rms_error: float
@@ -55,7 +90,8 @@ class RoadValidation:
     fitted: bool
     time: np.ndarray
     target: np.ndarray
-    air: Trajectory
+    air: Trajectory | None
+    failure: str | None = None
 
 
 def fit_metrics(time: np.ndarray, target: np.ndarray, response: np.ndarray) -> dict[str, float]:
@@ -74,20 +110,29 @@ def _roads(problem: Any) -> list[tuple[str, Any, Any]]:
     return [(case.name, case.road, case.target) for case in problem.roads] + [(r.name, r, None) for r in problem.checks]
 
 
-def reference_simulations(problem: Any) -> dict[str, Trajectory]:
+def _attempt(road: str, car: str, simulation: Any, *arguments: Any) -> Trajectory | IntegratorFailure:
+    """``simulation(*arguments)``, or the reason it failed (one road's failure is not the others')."""
+    try:
+        return simulation(*arguments)
+    except AirspringError as error:
+        return IntegratorFailure(road, car, str(error))
+
+
+def reference_simulations(problem: Any) -> dict[str, Trajectory | IntegratorFailure]:
     """The passive car on every road a model target is compared on (fitted roads without a
     measured target, and the check roads), by CVODES on the exact model and road.
 
     It does not depend on the fit, so :func:`airspring.pipeline.run` computes it
-    on the second core while Ipopt solves.
+    on the second core while Ipopt solves. A road the integrator cannot follow
+    maps to an :class:`IntegratorFailure`.
     """
     times = sample_grid(problem.horizon, problem.validation.sample_step)
     passive = build_passive_quarter_car(smoothing="exact")
-    return {
-        name: simulate(passive, problem.passive_parameters, road, times=times, tolerances=problem.validation.tolerances)
-        for name, road, measured in _roads(problem)
-        if measured is None
-    }
+
+    def one(road: Any) -> Trajectory:
+        return simulate(passive, problem.passive_parameters, road, times=times, tolerances=problem.validation.tolerances)
+
+    return {name: _attempt(name, "passive", one, road) for name, road, measured in _roads(problem) if measured is None}
 
 
 def air_simulation(problem: Any, design: dict[str, float], name: str, smoothing: str, eps: float) -> Trajectory:
@@ -119,34 +164,50 @@ def validate_result(
     final_eps = float(result.stages[-1]["eps"])
     fits = {fit.name: fit for fit in result.roads}
     tasks = [(name, "exact") for name, _, _ in _roads(problem)] + [(name, "smooth") for name in fits]
-    runs = {}
+    runs: dict[tuple[str, str], Trajectory | IntegratorFailure] = {}
     remote = {task: executor.submit(air_simulation, problem, result.design, task[0], task[1], final_eps)
               for task in tasks[1::2]} if executor is not None else {}
     for task in tasks:
         if task not in remote:
-            runs[task] = air_simulation(problem, result.design, task[0], task[1], final_eps)
+            runs[task] = _attempt(task[0], f"air ({task[1]} model)", air_simulation, problem, result.design, task[0], task[1],
+                                  final_eps)
     if references is None:
         references = reference_simulations(problem)
-    runs.update({task: future.result() for task, future in remote.items()})
+    for task, future in remote.items():
+        runs[task] = _attempt(task[0], f"air ({task[1]} model)", future.result)
 
     def check(name: str, fit: Any, measured: Any) -> RoadValidation:
         air = runs[(name, "exact")]
+        reference = references.get(name) if measured is None else None
+        smooth = runs.get((name, "smooth"))
+        failures = _failure_text([run for run in (reference, air, smooth) if isinstance(run, IntegratorFailure)])
+        if measured is None:
+            target_time = times
+            target = reference["body_displacement"] if isinstance(reference, Trajectory) else np.full(times.size, np.nan)
+        else:
+            inside = (measured.time >= 0.0) & (measured.time <= problem.horizon)
+            target_time, target = measured.time[inside], measured.body_displacement[inside]
+        if isinstance(air, IntegratorFailure) or isinstance(reference, IntegratorFailure):
+            return RoadValidation(
+                name=name, fitted=fit is not None, max_collocation_gap=None, passive_collocation_gap=None,
+                smoothing_effect=None, time=target_time, target=target,
+                air=None if isinstance(air, IntegratorFailure) else air,
+                rms_error=math.nan, nrmse=math.nan, max_error=math.nan, failure=failures,
+            )
         z_air = air["body_displacement"]
         passive_gap = None
         if measured is None:
-            target_time, target = times, references[name]["body_displacement"]
             response = z_air
             if fit is not None and fit.target is not None:
                 passive_gap = float(np.max(np.abs(fit.target.evaluate("body_displacement", times) - target)))
         else:
-            inside = (measured.time >= 0.0) & (measured.time <= problem.horizon)
-            target_time, target = measured.time[inside], measured.body_displacement[inside]
             response = np.interp(target_time, times, z_air)
         metrics = fit_metrics(target_time, target, response)
         gap = smoothing = None
         if fit is not None:
             gap = float(np.max(np.abs(fit.air.evaluate("body_displacement", times) - z_air)))
-            smoothing = float(np.max(np.abs(runs[(name, "smooth")]["body_displacement"] - z_air)))
+            if isinstance(smooth, Trajectory):
+                smoothing = float(np.max(np.abs(smooth["body_displacement"] - z_air)))
         return RoadValidation(
             name=name,
             fitted=fit is not None,
@@ -156,6 +217,7 @@ def validate_result(
             time=target_time,
             target=target,
             air=air,
+            failure=failures,
             **metrics,
         )
 
@@ -169,6 +231,9 @@ def validation_passed(result: IdentificationResult, checks: Sequence[RoadValidat
     reasons = []
     for check in checks:
         if not check.fitted:
+            continue
+        if check.failure is not None:
+            reasons.append(f"{check.name}: {check.failure}")
             continue
         if check.max_collocation_gap is not None and check.max_collocation_gap >= limit:
             reasons.append(f"{check.name}: collocation gap {check.max_collocation_gap * 1e3:.3f} mm >= {limit * 1e3:.3f} mm")

@@ -4,9 +4,16 @@ Without a problem file it runs the article's case (``problems/paper.toml``).
 With ``--starts N`` it runs a multistart (N Latin-hypercube starts plus the
 problem's guess) on a process pool or a Dask cluster and reports every distinct
 optimum. Exit codes: 0 success; 1 Ipopt did not converge, the integrator did not
-confirm the fit, or a requested equivalent design does not exist (outputs
-marked as such); 2 bad input (one line on stderr); 130 interrupted (finished
-starts are kept; ``--resume`` skips them).
+confirm the fit or could not simulate a road, or a requested equivalent design
+does not exist (outputs written and marked as such); 2 bad input; 130
+interrupted (finished starts are kept; ``--resume DIR`` alone resumes them).
+Every error ends as one line on stderr (:mod:`airspring.cli.guard`);
+``--debug`` shows the traceback and what the libraries printed.
+
+``--resume DIR`` reads the interrupted run's settings (starts, seed, problem
+file) from ``DIR/starts/settings.json``: a ``--starts``, ``--seed`` or problem
+file that contradicts them is refused; ``--workers`` and ``--scheduler`` do
+not change the result and are taken from the command line.
 
 This module parses the arguments, calls :func:`airspring.pipeline.run`, prints
 and writes; the decisions (what to run, what counts as a failure, the exit
@@ -22,6 +29,7 @@ from collections.abc import Sequence
 from datetime import datetime
 from pathlib import Path
 
+from airspring.cli.guard import Guard, guarded, output_folder
 from airspring.errors import AirspringError
 
 __all__ = ["main"]
@@ -31,7 +39,7 @@ from airspring.pipeline import EXIT_BAD_INPUT
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2, as for any bad input
-        self.exit(EXIT_BAD_INPUT, f"airspring.identify: error: {message}\n")
+        self.exit(EXIT_BAD_INPUT, f"airspring.identify: error: {' '.join(message.split())}\n")
 
 
 def _whole(minimum: int):
@@ -52,16 +60,23 @@ def _parser(prog: str) -> argparse.ArgumentParser:
         prog=prog,
         description="Identify the air-spring design whose quarter-car body response matches a target.",
     )
-    parser.add_argument("problem", nargs="?", help="problem file (TOML); default: the article's case, problems/paper.toml")
-    parser.add_argument("--out", type=Path, help="output folder (default: a new timestamped folder under runs/)")
+    parser.add_argument("problem", nargs="?", help="problem file (TOML); default: the article's case, problems/paper.toml "
+                        "(with --resume: the problem the resumed run was started with)")
+    parser.add_argument("--out", type=Path, help="output folder (default: a new timestamped folder under runs/; "
+                        "with --resume: the resumed folder)")
     parser.add_argument("--quiet", action="store_true", help="print only the final table (no Ipopt lines, no progress bar)")
+    parser.add_argument("--debug", action="store_true",
+                        help="on an error, show the traceback and what the libraries printed on stderr")
     group = parser.add_argument_group("multistart")
-    group.add_argument("--starts", type=_whole(0), default=0,
-                       help="Latin-hypercube starts besides the problem's guess (default 0: one run)")
-    group.add_argument("--seed", type=_whole(0), default=0, help="seed of the Latin hypercube (default 0)")
+    group.add_argument("--starts", type=_whole(0), default=None,
+                       help="Latin-hypercube starts besides the problem's guess (default 0: one run; "
+                       "with --resume: the resumed run's)")
+    group.add_argument("--seed", type=_whole(0), default=None,
+                       help="seed of the Latin hypercube (default 0; with --resume: the resumed run's)")
     group.add_argument("--workers", type=_whole(1), default=os.cpu_count() or 1, help="processes (default: one per core)")
     group.add_argument("--scheduler", help="Dask scheduler address, or 'local' for a local Dask cluster (airspring[distributed])")
-    group.add_argument("--resume", type=Path, help="folder of an interrupted multistart: its finished starts are skipped")
+    group.add_argument("--resume", type=Path, help="folder of an interrupted multistart: its settings are read from it "
+                       "and its finished starts are skipped")
     group = parser.add_argument_group("answers beyond the fit")
     group.add_argument(
         "--equivalent",
@@ -79,75 +94,100 @@ def _parser(prog: str) -> argparse.ArgumentParser:
     return parser
 
 
-def _output_folder(requested: Path | None) -> Path:
-    if requested is not None:
-        folder = requested
-    else:
-        stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-        folder = Path("runs") / stamp
-        suffix = 1
-        while folder.exists():
-            folder = Path("runs") / f"{stamp}-{suffix}"
-            suffix += 1
-    if folder.exists() and not folder.is_dir():
-        raise AirspringError(f"--out {folder} exists and is not a folder")
-    folder.mkdir(parents=True, exist_ok=True)
+def _default_folder() -> Path:
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    folder = Path("runs") / stamp
+    suffix = 1
+    while folder.exists():
+        folder = Path("runs") / f"{stamp}-{suffix}"
+        suffix += 1
     return folder
 
 
-def _fail(message: str) -> int:
-    print(f"airspring.identify: error: {message}".replace("\n", " "), file=sys.stderr)
-    return EXIT_BAD_INPUT
+def _resumed(arguments: argparse.Namespace) -> tuple[str | None, int, int]:
+    """The problem file, starts and seed of the run: the command line's, or with ``--resume`` the stored ones."""
+    starts = 0 if arguments.starts is None else arguments.starts
+    seed = 0 if arguments.seed is None else arguments.seed
+    problem = arguments.problem
+    if arguments.resume is None:
+        return problem, starts, seed
+    from airspring.fit.multistart import read_settings
+
+    folder = arguments.resume
+    if not folder.is_dir():
+        raise AirspringError(f"--resume {folder}: no such folder")
+    stored = read_settings(folder)
+    if stored is None:
+        if arguments.starts is None:
+            raise AirspringError(f"--resume {folder}: no multistart settings there (starts/settings.json or "
+                                 "multistart.json); give the --starts and --seed the run was started with")
+        return problem, starts, seed
+    for option, given in (("--starts", arguments.starts), ("--seed", arguments.seed)):
+        key = option[2:]
+        if given is not None and given != stored[key]:
+            raise AirspringError(f"{option} {given} contradicts the resumed run's {key} = {stored[key]} "
+                                 f"({folder}/starts/settings.json); leave {option} out to resume it, or start a new "
+                                 "run in another --out")
+    if problem is None and stored.get("problem_file"):
+        problem = stored["problem_file"]
+        if not Path(problem).is_file():
+            raise AirspringError(f"--resume {folder}: the problem file it was started with, {problem}, is gone; "
+                                 "give the problem file on the command line")
+    return problem, stored["starts"], stored["seed"]
 
 
 def main(argv: Sequence[str] | None = None, *, prog: str = "python -m airspring.identify") -> int:
     """Run the command line; returns the exit code."""
     arguments = _parser(prog).parse_args(argv)
-    try:
-        from airspring.analysis.equivalent import parse_request
-        from airspring.problem.loader import load_problem
+    return guarded("airspring.identify", arguments.debug, lambda guard: _main(arguments, guard))
 
-        requests = [parse_request(text) for text in arguments.equivalent]
-        problem = load_problem(arguments.problem)
-        if arguments.resume is not None and not arguments.resume.is_dir():
-            raise AirspringError(f"--resume {arguments.resume}: no such folder")
-        folder = _output_folder(arguments.out if arguments.out is not None or arguments.resume is None else arguments.resume)
-    except AirspringError as error:
-        return _fail(str(error))
-    import json
 
-    from airspring.output.progress import ProgressBar
-    from airspring.output.text import equivalent_text, identifiability_text, multistart_text, summary_text
-    from airspring.pipeline import RunOptions, run
-    from airspring.storage import write_atomic
+def _main(arguments: argparse.Namespace, guard: Guard) -> int:
+    from airspring.analysis.equivalent import parse_request
+    from airspring.pipeline import RunOptions, check_options
+    from airspring.problem.loader import load_problem
 
-    say = (lambda line: None) if arguments.quiet else (lambda line: print(line, flush=True))
-    say(f"airspring: {problem.title or problem.source} ({problem.source})")
+    requests = [parse_request(text) for text in arguments.equivalent]
+    problem_file, starts, seed = _resumed(arguments)
+    problem = load_problem(problem_file)
     options = RunOptions(
-        starts=arguments.starts,
-        seed=arguments.seed,
+        starts=starts,
+        seed=seed,
         workers=arguments.workers,
         scheduler=arguments.scheduler,
         resume=arguments.resume,
         identifiability=arguments.identifiability,
         equivalent=requests,
+        problem_file=None if problem_file is None else str(Path(problem_file).resolve()),
     )
+    check_options(problem, options)
+    if arguments.resume is not None:
+        from airspring.fit.multistart import check_resume
+
+        check_resume(problem, arguments.resume, starts, seed)
+    requested = arguments.out if arguments.out is not None else arguments.resume
+    folder = output_folder(requested if requested is not None else _default_folder(), guard)
+
+    from airspring.output.progress import ProgressBar
+    from airspring.output.text import equivalent_text, identifiability_text, multistart_text, summary_text
+    from airspring.pipeline import run
+
+    quiet = arguments.quiet
+    say = (lambda line: None) if quiet else (lambda line: print(line, flush=True))
+    say(f"airspring: {problem.title or problem.source} ({problem.source})")
     if not options.multistart:
         say(f"{'stage':>10s} {'iter':>4s}  objective / inf_pr (Ipopt, one line per iteration)")
-    try:
-        report = run(problem, options, folder=folder, printer=say,
-                     progress=None if arguments.quiet else ProgressBar(sys.stderr), write=True)
-    except AirspringError as error:
-        return _fail(str(error))
+    guard.stage = "solving"
+    report = run(problem, options, folder=folder, printer=say,
+                 progress=None if quiet else ProgressBar(guard.stderr), write=True)
+    guard.stage = "reporting"
     if report.multistart is not None:
-        write_atomic(folder / "multistart.json", json.dumps(report.multistart.to_dict(), indent=1) + "\n")
         print(multistart_text(report.multistart))
     if report.result is None:  # interrupted, or no refined optimum
         if report.interrupted:
-            print(f"airspring.identify: interrupted; finished starts kept in {folder}; --resume {folder} skips them",
-                  file=sys.stderr)
+            guard.say(f"interrupted; finished starts kept in {folder}; --resume {folder} skips them")
         else:
-            print(f"airspring.identify: {report.failures[0]}", file=sys.stderr)
+            guard.say(report.failures[0])
         return report.exit_code
     if report.identifiability is not None:
         print(identifiability_text(report.identifiability))
@@ -160,8 +200,8 @@ def main(argv: Sequence[str] | None = None, *, prog: str = "python -m airspring.
     print(summary_text(report.result, report.checks))
     print(f"timing: build {timing['build']:.1f} s, solve {timing['solve']:.1f} s, validate {timing['validate']:.1f} s")
     print(f"outputs: {folder}")
-    for failure in report.failures:
-        print(f"airspring.identify: {failure}", file=sys.stderr)
+    if report.failures:
+        guard.say("; ".join(report.failures) + f" (the fit is written to {folder})")
     return report.exit_code
 
 

@@ -15,7 +15,15 @@ identification (final mesh, every smoothing width), and the best refined
 optimum is the answer.
 
 Every finished start is written to ``<folder>/starts/start_NNN.json`` as it
-finishes, so an interrupted run keeps them and ``resume`` skips them.
+finishes, so an interrupted run keeps them and ``resume`` skips them. When the
+run starts, its settings (starts, seed, refine, the problem file and the
+fingerprint) are written to ``<folder>/starts/settings.json``, so that a resume
+needs nothing but the folder (:func:`read_settings`). A finished start is never
+overwritten: a run refuses a folder that holds starts of another run, and
+resuming one only runs the starts that are missing. The fingerprint
+(:func:`fingerprint`) hashes the problem's content, not the path it was read
+from, so a run started from one folder resumes from another. Every file is
+strict JSON (:func:`airspring.storage.dumps_strict`).
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ import dataclasses
 import hashlib
 import json
 import signal
+import threading
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
@@ -37,7 +46,7 @@ from airspring.errors import AirspringError
 from airspring.fit.identification import IdentificationResult, identify
 from airspring.physics.gensys import DESIGN_PARAMETERS, RESPONSE_COEFFICIENTS
 from airspring.problem.problem import Problem
-from airspring.storage import write_atomic
+from airspring.storage import NOTE_SUFFIX, dumps_strict, loads_strict, remove_stale_temporaries, write_atomic
 
 __all__ = [
     "latin_hypercube",
@@ -49,7 +58,18 @@ __all__ = [
     "MultistartResult",
     "multistart",
     "cluster",
+    "fingerprint",
+    "read_settings",
+    "check_resume",
+    "check_scheduler",
+    "SETTINGS_NAME",
+    "STARTS_FOLDER",
 ]
+
+STARTS_FOLDER = "starts"
+#: The settings of a multistart, in ``<folder>/starts/``, written when it starts.
+SETTINGS_NAME = "settings.json"
+_FORMAT = "airspring-multistart"
 
 
 def latin_hypercube(count: int, dimension: int, seed: int) -> np.ndarray:
@@ -104,7 +124,33 @@ class StartOutcome:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> StartOutcome:
-        return cls(**data)
+        """From :meth:`to_dict`'s content (notes beside null numbers are dropped); TypeError if it is not one."""
+        if not isinstance(data, dict):
+            raise TypeError(f"a start outcome must be a JSON object; got {type(data).__name__}")
+        names = {item.name for item in dataclasses.fields(cls)}
+        missing = [name for name in ("index", "initial_design", "success", "status", "message") if name not in data]
+        if missing:
+            raise TypeError(f"missing {', '.join(missing)}")
+        if not isinstance(data["index"], int) or isinstance(data["index"], bool) or data["index"] < 0:
+            raise TypeError(f"index must be a whole number >= 0; got {data['index']!r}")
+        if not isinstance(data["success"], bool):
+            raise TypeError(f"success must be true or false; got {data['success']!r}")
+        data = _without_notes(data)
+        outcome = cls(**{k: v for k, v in data.items() if k in names})
+        if outcome.success and not (isinstance(outcome.objective, (int, float)) and isinstance(outcome.coefficients, dict)
+                                    and isinstance(outcome.design, dict)):
+            raise TypeError("a successful start needs its objective, design and coefficients")
+        return outcome
+
+
+def _without_notes(value: Any) -> Any:
+    """``value`` without the notes :func:`airspring.storage.dumps_strict` puts beside null numbers."""
+    if isinstance(value, dict):
+        return {k: _without_notes(v) for k, v in value.items()
+                if not (isinstance(k, str) and k.endswith(NOTE_SUFFIX) and k[: -len(NOTE_SUFFIX)] in value)}
+    if isinstance(value, list):
+        return [_without_notes(v) for v in value]
+    return value
 
 
 def _outcome(index: int, design: dict[str, float], result: IdentificationResult, seconds: float) -> StartOutcome:
@@ -250,41 +296,124 @@ class MultistartResult:
         }
 
 
+#: Problem fields that do not change what a start computes (messages, the integrator's check, resources).
+_NOT_IN_FINGERPRINT = ("source", "title", "checks", "validation", "limits")
+
+
+def _canonical(value: Any, top: bool = False) -> Any:
+    """``value`` as plain JSON values that say what it is, not where it came from: dataclass
+    fields (private ones, ``source`` and ``name`` of data aside), arrays by their SHA-256."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        skip = _NOT_IN_FINGERPRINT if top else ("source",)
+        fields = {item.name: _canonical(getattr(value, item.name)) for item in dataclasses.fields(value)
+                  if not item.name.startswith("_") and item.name not in skip}
+        return {"__type__": type(value).__name__, **fields}
+    if isinstance(value, np.ndarray):
+        array = np.ascontiguousarray(np.asarray(value, dtype=float))
+        return {"__array__": list(array.shape), "sha256": hashlib.sha256(array.tobytes()).hexdigest()}
+    if isinstance(value, dict) or hasattr(value, "items"):
+        return {str(k): _canonical(v) for k, v in sorted(value.items(), key=lambda item: str(item[0]))}
+    if isinstance(value, (list, tuple)):
+        return [_canonical(v) for v in value]
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (np.floating, np.integer)):
+        return repr(value.item())
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    return repr(value)
+
+
 def fingerprint(problem: Problem, designs: list[dict[str, float]]) -> str:
-    """A hash of what a start depends on, so ``resume`` only reuses matching starts."""
-    text = json.dumps(
-        {
-            "source": problem.source,
-            "horizon": problem.horizon,
-            "mesh": dataclasses.asdict(problem.mesh),
-            "eps": list(problem.eps_schedule),
-            "static_load": problem.static_load,
-            "roads": [repr(case.road) + str(case.weight) for case in problem.roads],
-            "bounds": [dict(problem.design.lower), dict(problem.design.upper), problem.design.scaling],
-            "designs": designs,
-        },
-        sort_keys=True,
-        default=str,
-    )
+    """A hash of what a start depends on, so ``resume`` only reuses matching starts.
+
+    It hashes the problem's content (vehicle, constants, box, roads and their
+    data, horizon, mesh, smoothing, solver, multistart settings) and the start
+    designs, not the file it was read from: the same problem read through
+    another path, or from another working folder, has the same fingerprint."""
+    text = json.dumps({"problem": _canonical(problem, top=True), "designs": _canonical(designs)}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _load_finished(folder: Path, key: str) -> dict[int, StartOutcome]:
-    finished = {}
-    for path in sorted((folder / "starts").glob("start_*.json")):
-        data = json.loads(path.read_text())
-        if data.get("fingerprint") == key:
+def _read_json(path: Path, what: str) -> Any:
+    try:
+        return loads_strict(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, ValueError) as error:
+        raise AirspringError(f"{path}: {what} is not valid (strict) JSON ({error}); delete it to run that part again, "
+                             "or resume into another --out") from None
+    except OSError as error:
+        raise AirspringError(f"{path}: cannot read {what} ({error.strerror or error})") from None
+
+
+def read_settings(folder: Path) -> dict[str, Any] | None:
+    """The settings of the multistart kept in ``folder``: ``starts/settings.json`` (written when it
+    started), else the ``settings`` of ``multistart.json`` (written when it ended); None if neither."""
+    folder = Path(folder)
+    for path, pick in ((folder / STARTS_FOLDER / SETTINGS_NAME, lambda d: d),
+                       (folder / "multistart.json", lambda d: d.get("settings") if isinstance(d, dict) else None)):
+        if path.is_file():
+            settings = pick(_read_json(path, "the multistart's settings"))
+            if not isinstance(settings, dict):
+                raise AirspringError(f"{path}: not the settings of an airspring multistart")
+            for key in ("starts", "seed"):
+                value = settings.get(key)
+                if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                    raise AirspringError(f"{path}: {key} must be a whole number >= 0; got {value!r}")
+            return settings
+    return None
+
+
+def _read_starts(folder: Path) -> list[tuple[Path, str | None, StartOutcome]]:
+    """Every start file in ``folder/starts``: (path, fingerprint, outcome); a corrupt one is an error."""
+    found = []
+    for path in sorted((Path(folder) / STARTS_FOLDER).glob("start_*.json")):
+        data = _read_json(path, "a finished start")
+        try:
+            if not isinstance(data, dict) or "outcome" not in data:
+                raise TypeError("no 'outcome'")
             outcome = StartOutcome.from_dict(data["outcome"])
-            finished[outcome.index] = outcome
-    return finished
+        except TypeError as error:
+            raise AirspringError(f"{path}: not a finished start of airspring ({error}); delete it to run that start "
+                                 "again") from None
+        found.append((path, data.get("fingerprint"), outcome))
+    return found
+
+
+def _same_folder(first: Path | None, second: Path | None) -> bool:
+    if first is None or second is None:
+        return False
+    try:
+        return Path(first).resolve() == Path(second).resolve()
+    except OSError:
+        return False
+
+
+def check_resume(problem: Problem, resume: Path, starts: int, seed: int) -> None:
+    """Refuse to resume ``resume`` with a problem or starts other than the ones its starts were run with."""
+    stored = read_settings(resume)
+    key = fingerprint(exploration_problem(problem), start_designs(problem, starts, seed))
+    if stored is not None and stored.get("fingerprint") not in (None, key):
+        where = stored.get("problem_file") or "the built-in problem (problems/paper.toml)"
+        raise AirspringError(
+            f"--resume {resume}: its starts were run with another problem or other settings (fingerprint "
+            f"{stored.get('fingerprint')}, problem {where}); this problem ({problem.source}) has {key}: give the "
+            "problem file it was started with"
+        )
+    others = sorted({found for _, found, _ in _read_starts(resume) if found != key})
+    if others:
+        raise AirspringError(
+            f"--resume {resume}: {STARTS_FOLDER}/ holds starts of another problem or other settings (fingerprint "
+            f"{', '.join(map(str, others))}; this run's is {key}); give the problem file and --starts/--seed it was "
+            "started with"
+        )
 
 
 def _save(folder: Path | None, key: str, outcome: StartOutcome) -> None:
     if folder is None:
         return
-    (folder / "starts").mkdir(parents=True, exist_ok=True)
-    text = json.dumps({"fingerprint": key, "outcome": outcome.to_dict()}, indent=1)
-    write_atomic(folder / "starts" / f"start_{outcome.index:03d}.json", text)
+    (folder / STARTS_FOLDER).mkdir(parents=True, exist_ok=True)
+    text = dumps_strict({"fingerprint": key, "outcome": outcome.to_dict()})
+    write_atomic(folder / STARTS_FOLDER / f"start_{outcome.index:03d}.json", text)
 
 
 class _Terminate(Exception):
@@ -303,6 +432,7 @@ def multistart(
     refine: int | None = None,
     progress: Callable[[int, int, float | None, int], None] | None = None,
     runner: Callable[[Problem, int, dict[str, float]], StartOutcome] = run_start,
+    problem_file: str | None = None,
 ) -> MultistartResult:
     """Run ``starts`` Latin-hypercube starts plus the problem's guess, cluster, refine.
 
@@ -319,7 +449,8 @@ def multistart(
         Where every finished start is written (``starts/start_NNN.json``).
     resume : Path, optional
         A folder of an earlier run of the same problem and starts: its finished
-        starts are read and skipped.
+        starts are read and skipped (starts of another fingerprint are not
+        reused; in ``folder`` itself they are an error, never overwritten).
     refine : int, optional
         How many of the best distinct optima to refine on the final mesh
         (default: the problem's ``multistart.refine``).
@@ -327,6 +458,9 @@ def multistart(
         Called after each start with (done, total, best objective, failures).
     runner : callable
         Solves one start (for tests: a runner that fails on purpose).
+    problem_file : str, optional
+        The problem file, recorded in the settings so that a resume can find it
+        (absolute path; None: the built-in problem).
     """
     if not (isinstance(workers, int) and workers >= 1):
         raise AirspringError(f"workers must be a whole number >= 1; got {workers!r}")
@@ -339,10 +473,29 @@ def multistart(
     if resume is not None:
         if not Path(resume).is_dir():
             raise AirspringError(f"--resume {resume}: no such folder")
-        finished = _load_finished(Path(resume), key)
+        finished = {o.index: o for _, found, o in _read_starts(Path(resume)) if found == key and o.index < len(designs)}
+    settings = {"format": _FORMAT, "starts": starts, "seed": seed, "refine": refine, "fingerprint": key,
+                "problem_file": problem_file, "exploration_intervals_per_second": explore.mesh.intervals_per_second}
     if folder is not None:
+        folder = Path(folder)
+        remove_stale_temporaries(folder / STARTS_FOLDER, ["start_*.json", SETTINGS_NAME])
+        remove_stale_temporaries(folder, ["multistart.json"])
+        present = _read_starts(folder)
+        if _same_folder(folder, resume):
+            others = [path.name for path, found, _ in present if found != key]
+            if others:
+                raise AirspringError(f"{folder / STARTS_FOLDER} holds starts of another problem or other settings "
+                                     f"({', '.join(others[:3])}{', ...' if len(others) > 3 else ''}); they are not "
+                                     "overwritten: resume with the problem and --starts/--seed they were run with")
+        elif present:
+            raise AirspringError(f"{folder / STARTS_FOLDER} already holds {len(present)} finished start(s) of a "
+                                 f"multistart; they are not overwritten: --resume {folder} continues that run, or choose "
+                                 "another --out")
+        (folder / STARTS_FOLDER).mkdir(parents=True, exist_ok=True)
+        write_atomic(folder / STARTS_FOLDER / SETTINGS_NAME, dumps_strict(settings))
         for outcome in finished.values():
-            _save(folder, key, outcome)
+            if not (folder / STARTS_FOLDER / f"start_{outcome.index:03d}.json").exists():
+                _save(folder, key, outcome)
     pending = [i for i in range(len(designs)) if i not in finished]
 
     stop = {"requested": False}
@@ -380,7 +533,7 @@ def multistart(
         optima = cluster(outcomes, problem)
         refined: dict[int, IdentificationResult] = {}
         tasks = [(_refine, (problem, k, optimum.design)) for k, optimum in enumerate(optima[:refine])]
-        _execute(tasks, workers, scheduler, lambda item: refined.__setitem__(item[0], item[1]))
+        _execute(tasks, workers, scheduler, lambda item: item[1] is not None and refined.__setitem__(item[0], item[1]))
         for k, result in refined.items():
             optima[k] = _replace_refined(optima[k], _outcome(-1, optima[k].design, result, sum(result.timing.values())))
         converged = [r for r in refined.values() if r.success]
@@ -394,8 +547,7 @@ def multistart(
     finally:
         for number, handler in previous.items():
             signal.signal(number, handler)
-    settings = {"starts": starts, "seed": seed, "workers": workers, "scheduler": scheduler, "refine": refine, "fingerprint": key,
-                "exploration_intervals_per_second": explore.mesh.intervals_per_second}
+    settings = {**settings, "workers": workers, "scheduler": scheduler}
     return MultistartResult(outcomes, tuple(final_optima), tuple(optima), best, interrupted, time.perf_counter() - clock, settings)
 
 
@@ -415,13 +567,82 @@ def _execute(
         for function, arguments in tasks:
             report(function(*arguments))
         return
-    pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers)
+    from airspring.pipeline import die_with_parent
+
+    pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers, initializer=die_with_parent)
     try:
         futures = [pool.submit(function, *arguments) for function, arguments in tasks]
         for future in concurrent.futures.as_completed(futures):
             report(future.result())
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
+
+
+#: Seconds a Dask scheduler has to answer (:func:`check_scheduler`, and the connection of a run).
+SCHEDULER_TIMEOUT = 5.0
+
+
+def _client(scheduler: str, timeout: float) -> Any:
+    try:
+        from distributed import Client
+    except ImportError:  # pragma: no cover - depends on the installation
+        raise AirspringError("--scheduler needs Dask distributed: pip install 'airspring[distributed]'") from None
+    try:
+        return Client(scheduler, timeout=timeout, set_as_default=False)
+    except Exception as error:  # OSError, TimeoutError, a garbled answer: the address is no Dask scheduler
+        text = " ".join(str(error).split()) or type(error).__name__
+        raise AirspringError(
+            f"--scheduler {scheduler}: no Dask scheduler answered within {timeout:g} s ({type(error).__name__}: {text}); "
+            "give the address of a running scheduler (tcp://HOST:PORT) or 'local'"
+        ) from None
+
+
+def check_scheduler(scheduler: str, *, timeout: float = SCHEDULER_TIMEOUT) -> None:
+    """Refuse, within about ``timeout`` seconds, a Dask scheduler address that does not answer
+    (``"local"`` only needs Dask distributed installed)."""
+    if not isinstance(scheduler, str) or not scheduler.strip():
+        raise AirspringError(f"--scheduler must be a Dask scheduler address or 'local'; got {scheduler!r}")
+    if scheduler == "local":
+        try:
+            import distributed  # noqa: F401
+        except ImportError:  # pragma: no cover - depends on the installation
+            raise AirspringError("--scheduler local needs Dask distributed: pip install 'airspring[distributed]'") from None
+        return
+    outcome: dict[str, Any] = {}
+
+    def probe() -> None:
+        import asyncio
+
+        async def identity() -> Any:
+            from distributed.comm import connect
+
+            comm = await connect(scheduler, timeout=timeout)
+            try:
+                await comm.write({"op": "identity", "reply": True})
+                return await comm.read()
+            finally:
+                comm.abort()
+
+        try:
+            outcome["identity"] = asyncio.run(asyncio.wait_for(identity(), timeout))
+        except BaseException as error:  # reported by the caller's thread
+            outcome["error"] = error
+
+    thread = threading.Thread(target=probe, name="airspring-scheduler-probe", daemon=True)
+    thread.start()
+    thread.join(timeout + 2.0)
+    advice = "give the address of a running Dask scheduler (tcp://HOST:PORT) or 'local'"
+    if thread.is_alive():
+        raise AirspringError(f"--scheduler {scheduler}: no Dask scheduler answered within {timeout:g} s; {advice}")
+    if "error" in outcome:
+        error = outcome["error"]
+        text = " ".join(str(error).split()) or "no answer"
+        raise AirspringError(f"--scheduler {scheduler}: no Dask scheduler reachable there (waited at most {timeout:g} s; "
+                             f"{type(error).__name__}: {text}); {advice}")
+    answer = outcome.get("identity")
+    if not (isinstance(answer, dict) and answer.get("type") == "Scheduler"):
+        raise AirspringError(f"--scheduler {scheduler}: what answered is not a Dask scheduler "
+                             f"(identity {str(answer)[:80]!r}); {advice}")
 
 
 def _execute_dask(tasks, workers: int, scheduler: str, report: Callable[[Any], None]) -> None:
@@ -434,7 +655,7 @@ def _execute_dask(tasks, workers: int, scheduler: str, report: Callable[[Any], N
         local = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
         client = Client(local)
     else:
-        client = Client(scheduler)
+        client = _client(scheduler, SCHEDULER_TIMEOUT)
     try:
         futures = [client.submit(function, *arguments, pure=False) for function, arguments in tasks]
         for future in as_completed(futures):
@@ -445,8 +666,12 @@ def _execute_dask(tasks, workers: int, scheduler: str, report: Callable[[Any], N
             local.close()
 
 
-def _refine(problem: Problem, position: int, design: dict[str, float]) -> tuple[int, IdentificationResult]:
-    return position, identify(problem, initial_design=design)
+def _refine(problem: Problem, position: int, design: dict[str, float]) -> tuple[int, IdentificationResult | None]:
+    """The full identification from an optimum's design; None if it raised (an optimum not refined, not a crash)."""
+    try:
+        return position, identify(problem, initial_design=design)
+    except AirspringError:
+        return position, None
 
 
 def _replace_refined(optimum: Optimum, refined: StartOutcome) -> Optimum:

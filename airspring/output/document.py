@@ -1,4 +1,12 @@
-"""The content of ``result.json``: every number of a run, in plain JSON types."""
+"""The content of ``result.json``: every number of a run, in plain JSON types.
+
+A number that is not finite is written as ``null`` with a sibling
+``"<key>_note"`` saying why (:func:`airspring.storage.dumps_strict`); a road
+the integrator could not check has ``"integrator_failure"`` (the reason, else
+null) and its metrics null. ``failures`` lists, one sentence each, every part
+of the run that did not succeed after the fit (empty on success): the fit
+itself is always there.
+"""
 
 from __future__ import annotations
 
@@ -37,11 +45,11 @@ def result_document(
 ) -> dict[str, Any]:
     """The content of ``result.json``."""
     by_name = {check.name: check for check in checks}
-    passed, reasons = validation_passed(result, checks)
+    passed, reasons = validation_passed(result, checks) if checks else (False, ["the integrator's check did not run"])
     problem = result.problem
     roads = []
     for fit in result.roads:
-        check = by_name[fit.name]
+        check = by_name.get(fit.name)  # None: the integrator's check did not run at all
         roads.append(
             {
                 "name": fit.name,
@@ -52,13 +60,14 @@ def result_document(
                 "max_error": fit.max_error,
                 "target_rms": fit.target_rms,
                 "intervals": fit.mesh.n_intervals,
-                "validation": {
+                "validation": None if check is None else {
                     "rms_error": check.rms_error,
                     "nrmse": check.nrmse,
                     "max_error": check.max_error,
                     "max_collocation_gap": check.max_collocation_gap,
                     "passive_collocation_gap": check.passive_collocation_gap,
                     "smoothing_effect": check.smoothing_effect,
+                    "integrator_failure": check.failure,
                 },
             }
         )
@@ -76,11 +85,13 @@ def result_document(
         "objective": result.objective,
         "roads": roads,
         "checks": [
-            {"name": c.name, "rms_error": c.rms_error, "nrmse": c.nrmse, "max_error": c.max_error}
+            {"name": c.name, "rms_error": c.rms_error, "nrmse": c.nrmse, "max_error": c.max_error,
+             "integrator_failure": c.failure}
             for c in checks
             if not c.fitted
         ],
         "at_bounds": dict(result.at_bounds),
+        "failures": [],  # filled by airspring.pipeline.run: RunReport.failures
         "validation": {
             "passed": passed,
             "reasons": reasons,

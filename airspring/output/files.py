@@ -1,10 +1,21 @@
-"""What a run writes into its folder: one CSV and one figure per road, the overview, ``result.json``."""
+"""What a run writes into its folder: one CSV and one figure per road, the overview, ``result.json``.
+
+Every file is written atomically (:func:`airspring.storage.write_atomic`), and
+``result.json`` last, so its presence means the run's files are complete.
+:func:`output_names` lists the files a run of a problem writes, so that a run
+removes the temporary files a killed earlier run left for them
+(:func:`airspring.storage.remove_stale_temporaries`) and nothing else.
+
+A road the integrator could not check (``RoadValidation.failure``) still gets
+its CSV, with a ``# INTEGRATOR FAILED: ...`` comment line first and the cells
+the integrator could not give left empty; it gets no figure (a figure of an
+earlier run under its name is removed, so none is mistaken for this run's).
+"""
 
 from __future__ import annotations
 
 import csv
 import io
-import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -12,43 +23,95 @@ from typing import Any
 import numpy as np
 
 from airspring.analysis.validation import RoadValidation
+from airspring.errors import AirspringError
 from airspring.fit.identification import IdentificationResult
-from airspring.storage import write_atomic
+from airspring.storage import dumps_strict, write_atomic
 
-__all__ = ["write_result", "write_road_csv", "write_figures", "write_outputs"]
+__all__ = ["write_result", "write_road_csv", "write_figures", "write_outputs", "output_names", "output_path",
+           "CSV_COLUMNS", "RESULT_NAME", "OVERVIEW_NAME"]
+
+RESULT_NAME = "result.json"
+OVERVIEW_NAME = "overview.png"
+#: Columns of a road's CSV; the third is ``measured_body_displacement`` for a measured target.
+CSV_COLUMNS = ("time", "road_displacement", "passive_body_displacement", "air_body_displacement",
+               "air_body_displacement_collocation", "error")
+
+
+def output_names(problem: Any) -> list[str]:
+    """The files a run of ``problem`` writes into its folder (multistart files aside)."""
+    names = [RESULT_NAME, OVERVIEW_NAME]
+    for name in [case.name for case in problem.roads] + [road.name for road in problem.checks]:
+        names += [f"{name}.csv", f"{name}.png"]
+    return names
+
+
+def output_path(folder: Path, name: str) -> Path:
+    """``folder / name``, refused unless it is a plain file name inside ``folder``."""
+    path = Path(folder) / name
+    if not name or name in (".", "..") or Path(name).name != name or "\0" in name:
+        raise AirspringError(f"output file name {name!r} is not a plain file name inside {folder}")
+    return path
 
 
 def write_result(path: Path, document: dict[str, Any]) -> None:
-    """Write ``result.json`` atomically."""
-    write_atomic(Path(path), json.dumps(document, indent=2, allow_nan=True) + "\n")
+    """Write ``result.json`` atomically, in strict JSON (:func:`airspring.storage.dumps_strict`)."""
+    write_atomic(Path(path), dumps_strict(document, indent=2))
+
+
+def _cells(values: np.ndarray | None, size: int) -> list[str]:
+    if values is None:
+        return [""] * size
+    return ["" if not np.isfinite(value) else f"{value:.9g}" for value in values]
 
 
 def write_road_csv(path: Path, result: IdentificationResult, check: RoadValidation, *, converged: bool) -> None:
     """One road: time, road, passive and air body displacement (integrator), collocation, error."""
     fits = {fit.name: fit for fit in result.roads}
     fit = fits.get(check.name)
-    time = check.time
-    air = np.interp(time, check.air.time, check.air["body_displacement"])
-    road = np.interp(time, check.air.time, check.air.road_displacement)
-    collocation = fit.air.evaluate("body_displacement", time) if fit is not None else np.full(time.size, np.nan)
+    time = np.asarray(check.time, dtype=float)
+    air = road = None
+    if check.air is not None:
+        air = np.interp(time, check.air.time, check.air["body_displacement"])
+        road = np.interp(time, check.air.time, check.air.road_displacement)
+    else:
+        roads = {case.name: case.road for case in result.problem.roads} | {r.name: r for r in result.problem.checks}
+        try:
+            road = np.asarray(roads[check.name].displacement(time), dtype=float)
+        except (AirspringError, KeyError, ValueError):
+            road = None
+    collocation = fit.air.evaluate("body_displacement", time) if fit is not None else None
+    target = np.asarray(check.target, dtype=float)
+    error = target - air if air is not None else None
     buffer = io.StringIO()
     if not converged:
-        buffer.write(f"# NOT CONVERGED: {result.message}\n")
+        buffer.write(f"# NOT CONVERGED: {' '.join(result.message.split())}\n")
+    if check.failure is not None:
+        buffer.write(f"# INTEGRATOR FAILED: {' '.join(check.failure.split())}\n")
     writer = csv.writer(buffer, lineterminator="\n")
-    target = "passive_body_displacement" if fit is None or fit.target is not None else "measured_body_displacement"
-    writer.writerow(["time", "road_displacement", target, "air_body_displacement", "air_body_displacement_collocation", "error"])
-    for row in zip(time, road, check.target, air, collocation, check.target - air):
-        writer.writerow([f"{value:.9g}" for value in row])
+    header = list(CSV_COLUMNS)
+    if fit is not None and fit.target is None:
+        header[2] = "measured_body_displacement"
+    writer.writerow(header)
+    columns = [_cells(values, time.size) for values in (time, road, target, air, collocation, error)]
+    for row in zip(*columns):
+        writer.writerow(row)
     write_atomic(Path(path), buffer.getvalue())
 
 
 def write_figures(folder: Path, checks: Sequence[RoadValidation], converged: bool) -> None:
-    """One figure per road and the overview (PNG, written atomically)."""
+    """One figure per road the integrator checked, and the overview of those (PNG, written atomically)."""
     from airspring.output.plots import overview_figure, road_figure, save_figure
 
+    drawn = [check for check in checks if check.failure is None]
     for check in checks:
-        save_figure(road_figure(check, converged=converged), folder / f"{check.name}.png")
-    save_figure(overview_figure(checks, converged=converged), folder / "overview.png")
+        if check.failure is not None:
+            output_path(folder, f"{check.name}.png").unlink(missing_ok=True)
+    for check in drawn:
+        save_figure(road_figure(check, converged=converged), output_path(folder, f"{check.name}.png"))
+    if drawn:
+        save_figure(overview_figure(drawn, converged=converged), output_path(folder, OVERVIEW_NAME))
+    else:
+        output_path(folder, OVERVIEW_NAME).unlink(missing_ok=True)
 
 
 def write_outputs(
@@ -58,19 +121,32 @@ def write_outputs(
     document: dict[str, Any],
     *,
     executor: Any = None,
-) -> None:
+) -> list[str]:
     """Every file of a run: one CSV and one figure per road, the overview, then ``result.json``.
 
     With an ``executor`` (a process pool) the figures are drawn there while the
     CSVs are written here. ``result.json`` is written last, so its presence
-    means the run's files are complete.
+    means the run's files are complete. Figures that could not be drawn do not
+    cost the rest: the failure is recorded in ``result.json`` (``failures``)
+    and returned, one sentence each.
     """
     converged = result.success
+    for check in checks:  # every name is checked before anything is written
+        output_path(folder, f"{check.name}.csv")
     figures = executor.submit(write_figures, folder, checks, converged) if executor is not None else None
     for check in checks:
-        write_road_csv(folder / f"{check.name}.csv", result, check, converged=converged)
-    if figures is None:
-        write_figures(folder, checks, converged)
-    else:
-        figures.result()
-    write_result(folder / "result.json", document)
+        write_road_csv(output_path(folder, f"{check.name}.csv"), result, check, converged=converged)
+    problems = []
+    try:
+        if figures is None:
+            write_figures(folder, checks, converged)
+        else:
+            figures.result()
+    except OSError:
+        raise
+    except Exception as error:  # a figure is not worth the fit: record it, write the rest
+        problems.append(f"the figures could not be drawn ({type(error).__name__}: {' '.join(str(error).split())})")
+    if problems:
+        document = {**document, "failures": [*document.get("failures", []), *problems]}
+    write_result(output_path(folder, RESULT_NAME), document)
+    return problems

@@ -84,11 +84,11 @@ def overview_figure(checks: Sequence[RoadValidation], *, converged: bool = True)
 
 
 def save_figure(figure: Figure, path: Path) -> None:
-    """Save a PNG atomically (a temporary file, then a rename)."""
-    path = Path(path)
-    temporary = path.with_name(f".{path.name}.tmp.png")
-    try:
-        figure.savefig(temporary, dpi=110)
-        temporary.replace(path)
-    finally:
-        temporary.unlink(missing_ok=True)
+    """Save a PNG atomically (:func:`airspring.storage.write_atomic`: a temporary file, then a rename)."""
+    import io
+
+    from airspring.storage import write_atomic
+
+    buffer = io.BytesIO()
+    figure.savefig(buffer, dpi=110, format="png")
+    write_atomic(Path(path), buffer.getvalue())

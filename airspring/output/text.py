@@ -96,19 +96,27 @@ def summary_text(result: IdentificationResult, checks: Sequence[RoadValidation])
     )
     by_name = {c.name: c for c in checks}
     for fit in result.roads:
-        c = by_name[fit.name]
-        gap = f"{c.max_collocation_gap * 1e3:7.3f}mm" if c.max_collocation_gap is not None else ""
-        lines.append(
-            f"{fit.name:10s} {fit.rms_error * 1e3:8.3f}mm {fit.nrmse:8.4f} {fit.max_error * 1e3:8.3f}mm | "
-            f"{c.rms_error * 1e3:8.3f}mm {c.nrmse:8.4f} {c.max_error * 1e3:8.3f}mm {gap:>9s}"
-        )
+        c = by_name.get(fit.name)
+        if c is None:
+            integrator = "NOT CHECKED"
+        elif c.failure is None:
+            gap = f"{c.max_collocation_gap * 1e3:7.3f}mm" if c.max_collocation_gap is not None else ""
+            integrator = f"{c.rms_error * 1e3:8.3f}mm {c.nrmse:8.4f} {c.max_error * 1e3:8.3f}mm {gap:>9s}"
+        else:
+            integrator = "INTEGRATOR FAILED (see below)"
+        lines.append(f"{fit.name:10s} {fit.rms_error * 1e3:8.3f}mm {fit.nrmse:8.4f} {fit.max_error * 1e3:8.3f}mm | {integrator}")
     for c in checks:
         if not c.fitted:
-            lines.append(
-                f"{c.name:10s} {'(check road, not fitted)':>30s} | {c.rms_error * 1e3:8.3f}mm {c.nrmse:8.4f} {c.max_error * 1e3:8.3f}mm"
-            )
+            integrator = (f"{c.rms_error * 1e3:8.3f}mm {c.nrmse:8.4f} {c.max_error * 1e3:8.3f}mm"
+                          if c.failure is None else "INTEGRATOR FAILED (see below)")
+            lines.append(f"{c.name:10s} {'(check road, not fitted)':>30s} | {integrator}")
     lines.append("")
-    if passed:
+    for c in checks:
+        if c.failure is not None:
+            lines.append(f"Road {c.name} {'(fitted)' if c.fitted else '(check road)'} NOT CHECKED: {c.failure}")
+    if not checks:
+        lines.append("Integrator check NOT DONE (see the error above).")
+    elif passed:
         lines.append("Integrator check passed: every gap below the limit, NRMSE agrees within 2 %.")
     else:
         lines.append("Integrator check FAILED: " + "; ".join(reasons))
