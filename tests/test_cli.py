@@ -224,7 +224,9 @@ def test_success_numbers_are_consistent(success_run):
         # the integrator agrees with the collocation (the 2 % of the exit-code rule)
         assert check["nrmse"] == pytest.approx(road["nrmse"], rel=0.02)
         comments, header, data = read_csv(out / f"{road['name']}.csv")
-        assert comments == []
+        # only the ride metrics of both cars, as in result.json
+        assert [c.split(":")[0] for c in comments] == ["# ride, passive car", "# ride, air car"]
+        assert f"weighted_rms_acceleration = {road['ride']['air']['weighted_rms_acceleration']:.6g}" in comments[1]
         assert header == CSV_COLUMNS
         columns = dict(zip(header, data.T))
         time = columns["time"]
@@ -313,7 +315,8 @@ def test_unconverged_outputs_are_marked(unconverged_run):
         first = (out / f"{name}.csv").read_text().splitlines()[0]
         assert first.startswith("# NOT CONVERGED")
         comments, header, _ = read_csv(out / f"{name}.csv")
-        assert len(comments) == 1 and header == CSV_COLUMNS
+        assert comments[0].startswith("# NOT CONVERGED") and header == CSV_COLUMNS
+        assert all(c.startswith("# ride, ") for c in comments[1:])
     assert (out / "overview.png").is_file()
 
 
@@ -372,6 +375,22 @@ def test_default_run(tmp_path):
     assert document["problem"]["horizon"] == 20.0
     assert [road["name"] for road in document["roads"]] == ["sine", "square", "sawtooth"]
     assert [check["name"] for check in document["checks"]] == ["random"]
+    # what an engineer reads beside the fit: the static load, both air-spring models, the ride
+    load = document["static_load"]
+    assert load["corner_weight"] == pytest.approx(365.0 * 9.80665, rel=1e-3)
+    assert load["ratio"] == pytest.approx(load["carried_force"] / load["corner_weight"], rel=1e-12)
+    assert 4.0 < load["ratio"] < 5.5  # the article's design pushes about 4.7 times the corner's weight
+    for road in document["roads"] + document["checks"]:
+        gensys, polytropic = road["resimulated"]["gensys"], road["resimulated"]["polytropic"]
+        assert 0 < gensys["nrmse"] and 0 < polytropic["nrmse"] and 0 < polytropic["min_bag_volume_ratio"] <= 1
+        for car in ("passive", "air"):
+            assert set(road["ride"][car]) >= {"weighted_rms_acceleration", "rms_suspension_travel",
+                                              "peak_suspension_travel", "rms_dynamic_tyre_load_ratio"}
+    sine = document["roads"][0]
+    assert sine["resimulated"]["gensys"]["nrmse"] == pytest.approx(sine["validation"]["nrmse"], rel=1e-12)
+    # model.md section 8: the bag falls to about 78 % on the sine road, the polytropic NRMSE is about 1.8x GENSYS's
+    assert sine["resimulated"]["polytropic"]["min_bag_volume_ratio"] == pytest.approx(0.78, abs=0.01)
+    assert 1.55 < sine["resimulated"]["polytropic"]["nrmse"] / sine["resimulated"]["gensys"]["nrmse"] < 2.15
     for name in ("sine", "square", "sawtooth", "random"):
         assert (tmp_path / "out" / f"{name}.csv").is_file()
         assert (tmp_path / "out" / f"{name}.png").is_file()

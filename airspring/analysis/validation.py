@@ -43,6 +43,8 @@ __all__ = [
     "validation_passed",
     "fit_metrics",
     "NRMSE_AGREEMENT",
+    "AIR_MODELS",
+    "ride_of",
 ]
 
 #: Largest relative difference allowed between the integrator's NRMSE and the collocation's.
@@ -92,6 +94,24 @@ class RoadValidation:
     target: np.ndarray
     air: Trajectory | None
     failure: str | None = None
+    resimulated: dict[str, Any] | None = None
+    ride: dict[str, Any] | None = None
+
+
+#: The air-spring models every result is re-simulated with (model.md sections 2 and 8).
+AIR_MODELS = ("gensys", "polytropic")
+
+
+def ride_of(trajectory: Trajectory, parameters: Mapping[str, float]) -> dict[str, float]:
+    """ISO 2631-1 ``W_k`` weighted RMS body acceleration, suspension travel and dynamic tyre
+    load of one car's trajectory (:func:`airspring.ride.ride_metrics`); the static tyre load
+    is the corner's weight ``(m_s + m_u) g``."""
+    from airspring.physics.gensys import GRAVITY
+    from airspring.ride import ride_metrics
+
+    weight = (float(parameters["sprung_mass"]) + float(parameters["unsprung_mass"])) * GRAVITY
+    return ride_metrics(trajectory.time, trajectory["body_acceleration"], trajectory["suspension_deflection"],
+                        trajectory["tyre_force"], weight)
 
 
 def fit_metrics(time: np.ndarray, target: np.ndarray, response: np.ndarray) -> dict[str, float]:
@@ -135,12 +155,22 @@ def reference_simulations(problem: Any) -> dict[str, Trajectory | IntegratorFail
     return {name: _attempt(name, "passive", one, road) for name, road, measured in _roads(problem) if measured is None}
 
 
-def air_simulation(problem: Any, design: dict[str, float], name: str, smoothing: str, eps: float) -> Trajectory:
-    """The air car at ``design`` on the road called ``name``, exact or smooth (width ``eps``)."""
+def air_simulation(problem: Any, design: dict[str, float], name: str, smoothing: str, eps: float,
+                   model: str | None = None) -> Trajectory:
+    """The air car at ``design`` on the road called ``name``, exact or smooth (width ``eps``):
+    the problem's air-spring model, or ``model`` (``"gensys"`` or ``"polytropic"``). The
+    polytropic car's domain is checked: a bag that bottoms out is a :class:`SolveError`."""
     road = {n: r for n, r, _ in _roads(problem)}[name]
-    model = build_air_quarter_car(problem.constants, smoothing=smoothing, eps=eps)
+    model = problem.air_spring_model if model is None else model
     times = sample_grid(problem.horizon, problem.validation.sample_step)
-    return simulate(model, {**design, **problem.vehicle_parameters}, road, times=times, tolerances=problem.validation.tolerances)
+    parameters = {**design, **problem.vehicle_parameters}
+    if model == "polytropic":
+        from airspring.physics.polytropic import build_polytropic_quarter_car, simulate_polytropic
+
+        car = build_polytropic_quarter_car(problem.constants, smoothing=smoothing, eps=eps)
+        return simulate_polytropic(car, parameters, road, times=times, tolerances=problem.validation.tolerances)
+    car = build_air_quarter_car(problem.constants, smoothing=smoothing, eps=eps)
+    return simulate(car, parameters, road, times=times, tolerances=problem.validation.tolerances)
 
 
 def validate_result(
@@ -163,23 +193,48 @@ def validate_result(
     times = sample_grid(problem.horizon, problem.validation.sample_step)
     final_eps = float(result.stages[-1]["eps"])
     fits = {fit.name: fit for fit in result.roads}
-    tasks = [(name, "exact") for name, _, _ in _roads(problem)] + [(name, "smooth") for name in fits]
-    runs: dict[tuple[str, str], Trajectory | IntegratorFailure] = {}
-    remote = {task: executor.submit(air_simulation, problem, result.design, task[0], task[1], final_eps)
+    other = next(m for m in AIR_MODELS if m != problem.air_spring_model)
+    tasks = ([(name, "exact", None) for name, _, _ in _roads(problem)] + [(name, "smooth", None) for name in fits]
+             + [(name, "exact", other) for name, _, _ in _roads(problem)])
+    runs: dict[tuple[str, str, str | None], Trajectory | IntegratorFailure] = {}
+
+    def car(task: tuple[str, str, str | None]) -> str:
+        return f"air ({task[1]} model)" if task[2] is None else f"air ({task[2]}, {task[1]} model)"
+
+    remote = {task: executor.submit(air_simulation, problem, result.design, task[0], task[1], final_eps, task[2])
               for task in tasks[1::2]} if executor is not None else {}
     for task in tasks:
         if task not in remote:
-            runs[task] = _attempt(task[0], f"air ({task[1]} model)", air_simulation, problem, result.design, task[0], task[1],
-                                  final_eps)
+            runs[task] = _attempt(task[0], car(task), air_simulation, problem, result.design, task[0], task[1],
+                                  final_eps, task[2])
     if references is None:
         references = reference_simulations(problem)
     for task, future in remote.items():
-        runs[task] = _attempt(task[0], f"air ({task[1]} model)", future.result)
+        runs[task] = _attempt(task[0], car(task), future.result)
+
+    def resimulated(name: str, air: Trajectory, target_time: np.ndarray, target: np.ndarray) -> dict[str, Any]:
+        """Both air-spring models at the design against the target: the identified one's
+        trajectory is the check's own, the other is simulated for this report."""
+        entries: dict[str, Any] = {}
+        for model, run in ((problem.air_spring_model, air), (other, runs[(name, "exact", other)])):
+            if isinstance(run, IntegratorFailure):
+                entries[model] = {"nrmse": None, "max_error": None, "failure": str(run)}
+                continue
+            metrics = fit_metrics(target_time, target, np.interp(target_time, run.time, run["body_displacement"]))
+            entry = {"nrmse": metrics["nrmse"], "max_error": metrics["max_error"]}
+            if model == "polytropic":
+                entry["min_bag_volume_ratio"] = float(np.min(run["bag_volume_ratio"]))
+            entries[model] = entry
+        return entries
+
+    def ride(reference: Any, air: Trajectory) -> dict[str, Any]:
+        passive = ride_of(reference, problem.passive_parameters) if isinstance(reference, Trajectory) else None
+        return {"passive": passive, "air": ride_of(air, problem.vehicle_parameters)}
 
     def check(name: str, fit: Any, measured: Any) -> RoadValidation:
-        air = runs[(name, "exact")]
+        air = runs[(name, "exact", None)]
         reference = references.get(name) if measured is None else None
-        smooth = runs.get((name, "smooth"))
+        smooth = runs.get((name, "smooth", None))
         failures = _failure_text([run for run in (reference, air, smooth) if isinstance(run, IntegratorFailure)])
         if measured is None:
             target_time = times
@@ -218,6 +273,8 @@ def validate_result(
             target=target,
             air=air,
             failure=failures,
+            resimulated=resimulated(name, air, target_time, target),
+            ride=ride(reference, air),
             **metrics,
         )
 

@@ -22,6 +22,7 @@ from airspring import __version__
 from airspring.analysis.validation import NRMSE_AGREEMENT, RoadValidation, validation_passed
 from airspring.fit.identification import IdentificationResult
 from airspring.output.text import FOUR_COEFFICIENTS_NOTE
+from airspring.physics.gensys import static_load
 from airspring.registry import COEFFICIENTS, DESIGN_PARAMETERS, unit
 
 __all__ = ["result_document", "versions"]
@@ -69,6 +70,8 @@ def result_document(
                     "smoothing_effect": check.smoothing_effect,
                     "integrator_failure": check.failure,
                 },
+                "resimulated": None if check is None else check.resimulated,
+                "ride": None if check is None else check.ride,
             }
         )
     return {
@@ -86,10 +89,12 @@ def result_document(
         "roads": roads,
         "checks": [
             {"name": c.name, "rms_error": c.rms_error, "nrmse": c.nrmse, "max_error": c.max_error,
-             "integrator_failure": c.failure}
+             "integrator_failure": c.failure, "resimulated": c.resimulated, "ride": c.ride}
             for c in checks
             if not c.fitted
         ],
+        "air_spring_model": problem.air_spring_model,
+        "static_load": static_load(result.design, problem.constants, float(problem.passive_parameters["sprung_mass"])),
         "at_bounds": dict(result.at_bounds),
         "failures": [],  # filled by airspring.pipeline.run: RunReport.failures
         "validation": {

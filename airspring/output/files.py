@@ -87,6 +87,9 @@ def write_road_csv(path: Path, result: IdentificationResult, check: RoadValidati
         buffer.write(f"# NOT CONVERGED: {' '.join(result.message.split())}\n")
     if check.failure is not None:
         buffer.write(f"# INTEGRATOR FAILED: {' '.join(check.failure.split())}\n")
+    for car, metrics in (check.ride or {}).items():
+        if metrics:
+            buffer.write(f"# ride, {car} car: " + ", ".join(f"{name} = {value:.6g}" for name, value in metrics.items()) + "\n")
     writer = csv.writer(buffer, lineterminator="\n")
     header = list(CSV_COLUMNS)
     if fit is not None and fit.target is None:

@@ -61,6 +61,46 @@ def _number(value: float, unit: str) -> str:
     return f"{value:.5g} {unit}".strip()
 
 
+def _physics_lines(result: IdentificationResult, checks: Sequence[RoadValidation]) -> list[str]:
+    """Static load, both air-spring models and the ride metrics, as an engineer reads them."""
+    from airspring.physics.gensys import static_load
+
+    problem = result.problem
+    load = static_load(result.design, problem.constants, float(problem.passive_parameters["sprung_mass"]))
+    verdict = ("carries the corner" if abs(load["ratio"] - 1) < 1e-3 else
+               "would lift the corner" if load["ratio"] > 1 else "cannot carry the corner")
+    lines = [f"Static load: at rest the design pushes (p_i - p_atm) A_e = {load['carried_force']:.0f} N against the "
+             f"corner's weight m_s g = {load['corner_weight']:.0f} N (ratio {load['ratio']:.2f}): it {verdict}."]
+    done = [c for c in checks if c.failure is None and c.resimulated and c.ride]
+    if not done:
+        return lines + [""]
+    other = next(m for m in ("gensys", "polytropic") if m != problem.air_spring_model)
+    lines.append(f"Identified with {problem.air_spring_model}; the same design re-simulated by the {other} model, and the "
+                 "ride (ISO 2631-1 W_k weighted RMS body acceleration a_w, RMS suspension travel, RMS dynamic tyre "
+                 "load over the static):")
+    lines.append(f"{'road':10s} {'gensys':>8s} {'polytr.':>8s} {'min V_b':>8s} | {'a_w passive':>11s} {'air':>6s} | "
+                 f"{'travel passive':>14s} {'air':>7s} | {'tyre passive':>12s} {'air':>5s}")
+    for c in done:
+        gensys, poly = c.resimulated.get("gensys", {}), c.resimulated.get("polytropic", {})
+        passive, air = c.ride.get("passive"), c.ride["air"]
+
+        def value(entry: dict | None, key: str, width: int, digits: int, factor: float = 1.0) -> str:
+            number = entry.get(key) if entry else None
+            return f"{number * factor:{width}.{digits}f}" if number is not None else f"{'-':>{width}s}"
+
+        lines.append(
+            f"{c.name:10s} {value(gensys, 'nrmse', 8, 4)} {value(poly, 'nrmse', 8, 4)} "
+            f"{value(poly, 'min_bag_volume_ratio', 8, 3)} | {value(passive, 'weighted_rms_acceleration', 11, 3)} "
+            f"{value(air, 'weighted_rms_acceleration', 6, 3)} | {value(passive, 'rms_suspension_travel', 12, 1, 1e3)}mm "
+            f"{value(air, 'rms_suspension_travel', 5, 1, 1e3)}mm | {value(passive, 'rms_dynamic_tyre_load_ratio', 12, 3)} "
+            f"{value(air, 'rms_dynamic_tyre_load_ratio', 5, 3)}"
+        )
+    lines.append("(NRMSE of each model against the target; min V_b: smallest bag volume over its rest value, polytropic; "
+                 "a_w in m/s^2)")
+    lines.append("")
+    return lines
+
+
 def summary_text(result: IdentificationResult, checks: Sequence[RoadValidation]) -> str:
     """The table the command line prints after the solve."""
     problem = result.problem
@@ -111,6 +151,7 @@ def summary_text(result: IdentificationResult, checks: Sequence[RoadValidation])
                           if c.failure is None else "INTEGRATOR FAILED (see below)")
             lines.append(f"{c.name:10s} {'(check road, not fitted)':>30s} | {integrator}")
     lines.append("")
+    lines += _physics_lines(result, checks)
     for c in checks:
         if c.failure is not None:
             lines.append(f"Road {c.name} {'(fitted)' if c.fitted else '(check road)'} NOT CHECKED: {c.failure}")

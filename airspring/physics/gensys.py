@@ -64,6 +64,7 @@ __all__ = [
     "build_air_quarter_car",
     "static_load_residual",
     "GRAVITY",
+    "static_load",
 ]
 
 AIR_STATES = GENSYS_STATES
@@ -111,6 +112,19 @@ def coefficient_expressions(design: Mapping[str, Any], constants: Mapping[str, A
         "A_s": pipe_area,
         "b_s": pipe_damping,
     }
+
+
+def static_load(design: Mapping[str, float], constants: Mapping[str, float], sprung_mass: float) -> dict[str, float]:
+    """What the design carries at rest against what it must carry (model.md section 2).
+
+    ``carried_force = (p_i - p_atm) A_e`` (N), ``corner_weight = m_s g`` (N) and their
+    ``ratio``: 1 when the bag carries the body, above 1 when it would lift it (a
+    levelling valve would lower the pressure), below 1 when it cannot carry it.
+    """
+    bag_area = math.pi * design["bag_diameter"] ** 2 / 4
+    carried = (design["initial_pressure"] - constants["atmospheric_pressure"]) * bag_area
+    weight = sprung_mass * GRAVITY
+    return {"carried_force": float(carried), "corner_weight": float(weight), "ratio": float(carried / weight)}
 
 
 def static_load_residual(design: Mapping[str, Any], constants: Mapping[str, Any], sprung_mass: float) -> Any:
