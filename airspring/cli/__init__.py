@@ -16,6 +16,7 @@ __all__ = ["main", "SUBCOMMANDS"]
 SUBCOMMANDS = {
     "identify": ("airspring.cli.identify", "identify the air-spring design of a problem (default: the article's case)"),
     "export": ("airspring.cli.export", "write the models, simulators and the identification as CasADi functions"),
+    "map": ("airspring.cli.map", "map where the air cars' body transmissibility stays within 1 dB of the passive car's"),
 }
 
 EXIT_BAD_INPUT = 2
