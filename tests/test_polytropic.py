@@ -528,3 +528,17 @@ def test_the_polytropic_body_response_sees_five_design_combinations_gensys_four(
     angle = math.acos(min(1.0, abs(float(direction @ null["polytropic_quarter_car"]))))
     print(f"angle between the measured and the derived null direction: {angle:.1e} rad")
     assert angle < 1e-4
+
+
+def test_checked_simulation_inside_the_domain_is_the_model_own():
+    """Well inside the domain, simulate_polytropic's single (locating) integration is the model's
+    trajectory: the same as simulating the model itself, to the integrator's tolerance."""
+    model = build_polytropic_quarter_car(DEFAULT_CONSTANTS)
+    parameters = {**IDENTIFIED, **ARTICLE_VEHICLE}
+    times = np.linspace(0.0, 2.0, 2001)
+    checked = simulate_polytropic(model, parameters, Square(amplitude=0.05), times=times)
+    plain = simulate(model, parameters, Square(amplitude=0.05), times=times)
+    assert checked.model == plain.model == model.name
+    assert polytropic.smallest_bag_volume_ratio(checked) > polytropic.DOMAIN_MARGIN
+    for name in ("body_displacement", "pipe_air_displacement", "bag_pressure"):
+        assert_allclose(checked[name], plain[name], rtol=1e-7, atol=1e-9 * np.max(np.abs(plain[name])))

@@ -75,6 +75,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from typing import Any
 
 import casadi as ca
@@ -409,6 +410,12 @@ def check_volumes(model: Model, parameters: Mapping[str, float], trajectory: Any
     return smallest_bag_volume_ratio(trajectory)
 
 
+#: Smallest volume ratio (bag, bag air, reservoir air) at every output time above which the
+#: domain-locating integration is taken as the model's own: an excursion out of the domain
+#: and back between two output times would need the volume to fall by this much within one.
+DOMAIN_MARGIN = 0.05
+
+
 def simulate_polytropic(
     model: Model,
     parameters: Mapping[str, float],
@@ -433,6 +440,9 @@ def simulate_polytropic(
     domain (finite, no force) is integrated first; if it leaves the domain at an
     output time, that is the error. If not, the model itself is integrated (its
     right-hand side is the same inside the domain) and its trajectory returned.
+        Where the located trajectory stays well inside the domain (every volume
+    ratio above :data:`DOMAIN_MARGIN` at every output time) it is returned as
+    the model's own, without the second integration.
     """
     from airspring.analysis.simulation import simulate
 
@@ -452,7 +462,13 @@ def simulate_polytropic(
         arguments["initial_state"] = start
     settings = model.settings
     locator = _build(settings["constants"], settings["smoothing"], settings["eps"], "rest")
-    check_volumes(model, parameters, simulate(locator, parameters, road, **arguments), road=name)
+    located = simulate(locator, parameters, road, **arguments)
+    check_volumes(model, parameters, located, road=name)
+    states = np.vstack([np.asarray(located.states[n], dtype=float) for n in model.states])
+    if min(float(np.min(v)) for v in _ratios(model, states, p).values()) > DOMAIN_MARGIN:
+        # Well inside the domain at every output time: the two right-hand sides are the
+        # same there, so the locator's trajectory is the model's (one integration, not two).
+        return replace(located, model=model.name, settings=model.settings)
     trajectory = simulate(model, parameters, road, **arguments)
     check_volumes(model, parameters, trajectory, road=name)
     return trajectory
