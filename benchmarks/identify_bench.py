@@ -67,9 +67,11 @@ from typing import Any
 import numpy as np
 
 from airspring import build_air_quarter_car, build_passive_quarter_car, identify, load_problem, simulate, validate_result
+from airspring.fit.identification import clear_cache
 from airspring.numerics import sample_grid, trapezoid_mean_square
 from airspring.physics.gensys import AIR_STATES, coefficients
 from airspring.physics.quarter_car import PASSIVE_STATES
+from airspring.pipeline import helper_process
 from airspring.problem.problem import Problem
 
 BENCHMARKS = Path(__file__).resolve().parent
@@ -122,11 +124,20 @@ def yardstick(problem: Problem, design: Mapping[str, float]) -> dict[str, Any]:
 
 
 def run_airspring(problem: Problem) -> dict[str, Any]:
-    """One run: identify (build + solve, from ``result.timing``) and validate (timed here)."""
-    result = identify(problem)
-    clock = time.perf_counter()
-    checks = validate_result(result)
-    validate_seconds = time.perf_counter() - clock
+    """One run: identify (build + solve, from ``result.timing``, built cold, nothing else running)
+    and validate (timed here) on both cores, half the simulations on a second process
+    (:func:`airspring.pipeline.helper_process`; the command line also runs the passive car's
+    there during the solve, which this leaves out so that the solve is timed alone)."""
+    clear_cache()
+    helper = helper_process()
+    try:
+        result = identify(problem)
+        clock = time.perf_counter()
+        checks = validate_result(result, executor=helper)
+        validate_seconds = time.perf_counter() - clock
+    finally:
+        if helper is not None:
+            helper.shutdown()
     build, solve = result.timing["build"], result.timing["solve"]
     weights = {case.name: case.weight for case in problem.roads}
     calls: dict[str, int] = {}
@@ -447,6 +458,7 @@ def power_law(x: Sequence[float], y: Sequence[float]) -> tuple[float, float]:
 
 
 def _scaling_point(problem: Problem, x: float) -> dict[str, Any]:
+    clear_cache()
     result = identify(problem)
     return {"x": x, "wall": result.timing["build"] + result.timing["solve"], "build": result.timing["build"],
             "solve": result.timing["solve"], "n_variables": int(result.diagnostics["n_variables"]),

@@ -43,6 +43,7 @@ __all__ = [
     "solver_options",
     "models",
     "WARM_START_OPTIONS",
+    "clear_cache",
 ]
 
 WARM_START_OPTIONS: dict[str, Any] = {
@@ -423,6 +424,11 @@ class _Solvers:
 
 
 _LEVELS = _LevelCache()
+
+
+def clear_cache() -> None:
+    """Forget the transcriptions and solvers kept for the next solve (benchmarks time a cold build)."""
+    _LEVELS.clear()
 
 
 def _road_fits(problem: Problem, transcription: Transcription, x: np.ndarray, p: np.ndarray) -> tuple[RoadFit, ...]:
