@@ -718,3 +718,16 @@ def test_sigkill_while_writing_leaves_no_partial_file_and_a_clean_run_no_tempora
     assert {p.name for p in out.iterdir()} == outputs
     _assert_no_partial_file(out)
     assert strict_json(out / "result.json")["success"] is True
+
+
+def test_export_removes_the_partial_files_a_killed_export_left(tmp_path):
+    """A SIGKILL during an export leaves NAME.partial files; the next export into the folder removes them."""
+    from airspring.export.files import export
+
+    out = tmp_path / "exported"
+    out.mkdir()
+    (out / "air_rhs.casadi.partial").write_text("half a function")
+    (out / "manifest.json.partial").write_text("{")
+    export(None, out, simulators=False, c_code=False, identification_horizon=0.0)
+    assert not list(out.glob("*.partial"))
+    assert (out / "manifest.json").is_file()

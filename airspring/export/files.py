@@ -28,6 +28,7 @@ from airspring import __version__
 from airspring.errors import ExportError
 from airspring.numerics import sample_grid
 from airspring.problem.problem import Problem
+from airspring.storage import write_atomic
 
 __all__ = ["ExportError", "export", "load_function", "load_export", "read_manifest", "MANIFEST_NAME", "C_BASENAME"]
 
@@ -115,6 +116,8 @@ def export(
     if folder.exists() and not folder.is_dir():
         raise ExportError(f"output {folder} exists and is not a folder")
     folder.mkdir(parents=True, exist_ok=True)
+    for stale in folder.glob("*.partial"):  # left by an export that was killed while writing
+        stale.unlink(missing_ok=True)
     (folder / MANIFEST_NAME).unlink(missing_ok=True)
     say = printer or (lambda line: None)
 
@@ -166,9 +169,7 @@ def export(
             "NAME_work(&n_arg, &n_res, &n_iw, &n_w) gives the sizes",
         }
         say(f"wrote {source} and {header.name}")
-    partial = folder / (MANIFEST_NAME + ".partial")
-    partial.write_text(json.dumps(manifest, indent=1, allow_nan=False) + "\n")
-    os.replace(partial, folder / MANIFEST_NAME)
+    write_atomic(folder / MANIFEST_NAME, json.dumps(manifest, indent=1, allow_nan=False) + "\n")
     say(f"wrote {folder / MANIFEST_NAME} ({len(functions)} functions, CasADi {ca.__version__})")
     return manifest
 

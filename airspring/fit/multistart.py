@@ -574,8 +574,12 @@ def _execute(
         futures = [pool.submit(function, *arguments) for function, arguments in tasks]
         for future in concurrent.futures.as_completed(futures):
             report(future.result())
-    finally:
+    except BaseException:  # interrupted: do not wait for the running starts
         pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    # Done: wait for the workers to exit, so that no pool thread is left for the interpreter's
+    # exit to wake through a closed pipe (it printed "OSError: Bad file descriptor").
+    pool.shutdown(wait=True)
 
 
 #: Seconds a Dask scheduler has to answer (:func:`check_scheduler`, and the connection of a run).
