@@ -34,6 +34,7 @@ EXPECTED = {
     "02_model_tour.ipynb",
     "03_identifiability_and_equivalent_designs.ipynb",
     "04_reuse_exported_functions.ipynb",
+    "05_physical_equivalence.ipynb",
 }
 
 

@@ -1431,11 +1431,561 @@ REUSE = [
 ]
 
 
+# ---------------------------------------------------------------------------
+# 05: physical equivalence: GENSYS against the polytropic model, static load,
+# ride metrics, the equivalence map, the bounds' costs and a buildable design
+# ---------------------------------------------------------------------------
+
+PHYSICAL = [
+    md(
+        r"""
+        # Physical equivalence: would an engineer build it?
+
+        Notebook 01 reproduced the article: an air spring whose quarter car moves its body like the
+        passive car's, on the three roads it was fitted to. A suspension engineer who reads that
+        answer asks five more questions, and this notebook answers each with the package's own
+        tools:
+
+        1. **Is GENSYS right at these strokes?** GENSYS is a small-stroke model. The polytropic
+           two-volume air spring is the physical model it linearises; both re-simulate the
+           article's design.
+        2. **Does it carry the car?** The force the bag pushes with at rest, against the corner's
+           weight.
+        3. **How does it ride?** ISO 2631-1 weighted body acceleration, suspension travel and
+           dynamic tyre load, passive against air, on every road.
+        4. **Where does the equivalence hold?** A map over road strokes and frequencies of the body
+           transmissibility of the passive, the GENSYS and the polytropic car.
+        5. **What do the bounds cost, and what does a buildable design look like?** The active
+           bounds' price from their multipliers, then `problems/buildable.toml`: the polytropic
+           model, the static load enforced, roads at several strokes and the random road fitted.
+
+        Every number in the text is computed here. The notebook runs in about two minutes on two
+        cores: two identifications (about 15 s and 40 s), their integrator checks and the map
+        (15 to 30 s).
+        """
+    ),
+    code(
+        """
+        import math
+        import tempfile
+        import time
+        from pathlib import Path
+
+        import numpy as np
+        import matplotlib.pyplot as plt
+        from IPython.display import Image, Markdown, display
+
+        from airspring import build_passive_quarter_car, identify, load_problem, validate_result
+        from airspring.analysis.bound_costs import bound_costs, bound_costs_text
+        from airspring.analysis.equivalence_map import equivalence_map, write_equivalence_map
+        from airspring.analysis.validation import air_simulation, reference_simulations
+        from airspring.physics.gensys import DESIGN_PARAMETERS, DESIGN_SYMBOLS, UNITS, coefficients, static_load
+        from airspring.physics.linear import helmholtz_frequencies, linearise, modes
+        from airspring.pipeline import helper_process
+        from airspring.problem.data import data_path
+        from airspring.ride import weighting_magnitude
+
+        %matplotlib inline
+        """
+    ),
+    code(
+        '''
+        def markdown_table(header, rows):
+            """A Markdown table from a header and rows of already formatted cells."""
+            lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+            lines += ["| " + " | ".join(str(cell) for cell in row) + " |" for row in rows]
+            return Markdown("\\n".join(lines))
+
+
+        def identify_and_check(problem):
+            """identify(problem), then validate_result; as the command line does, the passive car's
+            reference runs on the second core while Ipopt solves, and the check shares both cores."""
+            start = time.perf_counter()
+            helper = helper_process()  # one forked worker; None where fork is not the platform's way
+            try:
+                references = helper.submit(reference_simulations, problem) if helper else None
+                result = identify(problem)
+                checks = validate_result(result, references=references.result() if references else None, executor=helper)
+                passive = references.result() if references else reference_simulations(problem)
+            finally:
+                if helper:
+                    helper.shutdown()
+            print(f"{result.message}\\nidentified and checked in {time.perf_counter() - start:.0f} s")
+            return result, checks, passive
+
+
+        def percent(value):
+            return f"{100 * value:.1f} %"
+        '''
+    ),
+    md(
+        r"""
+        ## 1. Two models of one air spring
+
+        GENSYS (notebook 01, article eq. 1–6) describes the air spring by four constant
+        coefficients: the stiffness $C_{z1}$ of all the air, the extra stiffness $C_{z2}$ the pipe
+        can cut off, the pipe air's mass $M$ and its turbulent loss $b_z$. Constant coefficients mean
+        a spring force *linear* in the stroke.
+
+        The physical model behind it (model.md section 8, `airspring.physics.polytropic`) is two gas
+        volumes joined by the pipe. The bag (volume $V_b = A_e h_b$ at rest) and the reservoir $V_r$
+        each follow the polytropic law $p V^n = \text{const}$, and the pipe's air column, moved by
+        $x_p$ from bag to reservoir, is accelerated by the pressure difference:
+
+        $$p_b = p_i \left(\frac{V_b - A_s x_p}{V_b + A_e d}\right)^{n}, \qquad p_r = p_i \left(\frac{V_r + A_s x_p}{V_r}\right)^{n}$$
+        $$\rho\,l_s\,\ddot x_p = (p_b - p_r) - \tfrac{\rho K_{tot}}{2}\,|\dot x_p|^\beta \operatorname{sign}\dot x_p, \qquad F_a = -(p_b - p_i)\,A_e$$
+
+        Linearised about rest it *is* GENSYS, to machine precision (`tests/test_polytropic.py`). At a
+        large stroke it is not: the bag's pressure is a power of its volume. Compress the bag by a
+        fifth and its pressure rises by $(1/0.8)^{1.4} - 1 = 37\,\%$, where the linear law says
+        $1.4 \times 20\,\% = 28\,\%$; extend it by a fifth and it falls by $23\,\%$, not $28\,\%$. The
+        spring stiffens in bump and softens in rebound, and the model ends where the bag bottoms out
+        ($V_b + A_e d \le 0$: an error, never a number).
+
+        `validate_result` re-simulates every road with both models at the identified design
+        (CVODES, exact roads, exact non-smooth models): the model that was identified and the other
+        one, in `check.resimulated`. The article's case is identified with GENSYS, as in the article.
+        """
+    ),
+    code(
+        """
+        problem = load_problem()          # the article's case, problems/paper.toml
+        result, checks, passive_runs = identify_and_check(problem)
+        print("at bounds:", ", ".join(f"{n} ({s})" for n, s in result.at_bounds.items()))
+        """
+    ),
+    code(
+        """
+        rows = []
+        for check in checks:
+            gensys, polytropic = check.resimulated["gensys"], check.resimulated["polytropic"]
+            rows.append([check.name, "fitted" if check.fitted else "check only",
+                         f"{gensys['nrmse']:.4f}", f"{polytropic['nrmse']:.4f}", f"{polytropic['nrmse'] / gensys['nrmse']:.2f}",
+                         f"{gensys['max_error'] * 1e3:.1f}", f"{polytropic['max_error'] * 1e3:.1f}",
+                         f"{polytropic['min_bag_volume_ratio']:.3f}"])
+        markdown_table(["road", "", "NRMSE GENSYS", "NRMSE polytropic", "ratio", "max error GENSYS (mm)",
+                        "max error polytropic (mm)", "smallest bag volume / rest"], rows)
+        """
+    ),
+    md(
+        """
+        The sine road, 100 mm at 1 Hz, seen by the three cars: the passive target (black), the GENSYS
+        car that was fitted to it (red) and the polytropic car at the same design (blue), then the
+        bag's volume over its rest value in the polytropic car. `air_simulation` is the simulation
+        `validate_result` runs for each model.
+        """
+    ),
+    code(
+        """
+        final_eps = result.stages[-1]["eps"]
+        sine = next(check for check in checks if check.name == "sine")
+        runs = {model: air_simulation(problem, result.design, "sine", "exact", final_eps, model)
+                for model in ("gensys", "polytropic")}
+        shown = sine.time <= 6.0
+        figure, (top, middle, bottom) = plt.subplots(3, 1, figsize=(10, 8), sharex=True,
+                                                     gridspec_kw={"height_ratios": [2, 1, 1]})
+        top.plot(sine.time[shown], sine.target[shown] * 1e3, color="black", linewidth=2, label="passive")
+        for (model, run), colour in zip(runs.items(), ("tab:red", "tab:blue")):
+            top.plot(run.time[shown], run["body_displacement"][shown] * 1e3, color=colour, label=model)
+            middle.plot(run.time[shown], (run["body_displacement"][shown] - sine.target[shown]) * 1e3, color=colour, label=model)
+        top.plot(sine.time[shown], runs["gensys"]["road_displacement"][shown] * 1e3, color="grey", linewidth=0.8, label="road")
+        bottom.plot(runs["polytropic"].time[shown], runs["polytropic"]["bag_volume_ratio"][shown], color="tab:blue")
+        bottom.axhline(1.0, color="grey", linewidth=0.8)
+        top.set_ylabel("body displacement (mm)")
+        middle.set_ylabel("air - passive (mm)")
+        bottom.set_ylabel("bag volume / rest")
+        bottom.set_xlabel("time (s)")
+        top.legend(fontsize=8, ncol=4)
+        for axis in (top, middle, bottom):
+            axis.grid(alpha=0.3)
+        plt.show()
+        """
+    ),
+    code(
+        """
+        n = problem.constants["polytropic_index"]
+        poly = runs["polytropic"]
+        settled = poly.time >= problem.horizon / 2
+        smallest, largest = float(np.min(poly["bag_volume_ratio"])), float(np.max(poly["bag_volume_ratio"]))
+
+        def bag_force_ratio(r):
+            # the bag alone (pipe locked): polytropic force over GENSYS's linear one at volume ratio r
+            return (r ** -n - 1) / (n * (1 - r))
+
+        offset = {model: float(np.mean(run["suspension_deflection"][settled])) for model, run in runs.items()}
+        nrmse = sine.resimulated
+        square = next(check for check in checks if check.name == "square")
+        random_check = next(check for check in checks if not check.fitted)
+        jumps = [c.resimulated["polytropic"]["nrmse"] / c.resimulated["gensys"]["nrmse"] for c in checks if c.name in ("square", "sawtooth")]
+        display(Markdown(
+            f"On the sine road the passive body moves {np.max(np.abs(sine.target)) * 1e3:.0f} mm (peak) and the"
+            f" polytropic bag's volume swings from {percent(smallest)} to {percent(largest)} of its rest value: a change of"
+            f" {percent(1 - smallest)} in bump (on the square road, {percent(1 - square.resimulated['polytropic']['min_bag_volume_ratio'])})."
+            f" At the smallest volume the bag alone pushes {bag_force_ratio(smallest):.2f} times the force GENSYS's linear"
+            f" law gives, at the largest {bag_force_ratio(largest):.2f} times. The spring is stiffer in bump than in rebound,"
+            f" so over a cycle it pushes more than it pulls, and the body settles higher: the polytropic car's mean"
+            f" suspension deflection over the last {problem.horizon / 2:g} s is {offset['polytropic'] * 1e3:+.1f} mm, GENSYS's"
+            f" {offset['gensys'] * 1e3:+.2f} mm. That is why the design fitted with GENSYS misses the passive car by an NRMSE of"
+            f" {nrmse['polytropic']['nrmse']:.3f} in the physical model against {nrmse['gensys']['nrmse']:.3f} in GENSYS"
+            f" ({nrmse['polytropic']['nrmse'] / nrmse['gensys']['nrmse']:.1f} times), and on the square and sawtooth roads, with"
+            f" their jumps, by {min(jumps):.1f} to {max(jumps):.1f} times. On the {random_check.name} road, where the bag keeps at least"
+            f" {percent(random_check.resimulated['polytropic']['min_bag_volume_ratio'])} of its volume, the two models agree (NRMSE {random_check.resimulated['gensys']['nrmse']:.3f} and"
+            f" {random_check.resimulated['polytropic']['nrmse']:.3f}): there GENSYS is a good model, and both miss the passive car for"
+            " the reason of section 4."
+        ))
+        """
+    ),
+    md(
+        r"""
+        ## 2. Would it carry the car?
+
+        At rest the bag pushes on the body with its gauge pressure times its effective area,
+        $(p_i - p_{atm})\,A_e$, and must carry the corner's share of the body, $m_s g$. The article
+        does not impose it. A design that pushes more would lift the body until a levelling valve
+        let air out, and at the lower pressure every coefficient changes: $C_{z1}$, $C_{z2}$, $M$ and
+        $b_z$ are all proportional to $p_i$. So the design's response is only real at a pressure
+        that carries the car. `airspring.physics.gensys.static_load` gives the forces and their
+        ratio (also in every `result.json`, under `static_load`).
+        """
+    ),
+    code(
+        """
+        sprung_mass = problem.passive_parameters["sprung_mass"]
+        load = static_load(result.design, problem.constants, sprung_mass)
+        bag_area = math.pi * result.design["bag_diameter"] ** 2 / 4
+        carrying_pressure = problem.constants["atmospheric_pressure"] + load["corner_weight"] / bag_area
+        carrying = coefficients({**result.design, "initial_pressure": carrying_pressure}, problem.constants)
+        print(f"carried at rest (p_i - p_atm) A_e: {load['carried_force'] / 1e3:7.2f} kN")
+        print(f"corner's weight m_s g:             {load['corner_weight'] / 1e3:7.2f} kN  ({sprung_mass:g} kg)")
+        print(f"ratio:                             {load['ratio']:7.2f}")
+        print(f"the pressure at which this bag carries the corner: {carrying_pressure / 1e3:.0f} kPa absolute"
+              f" (the design: {result.design['initial_pressure'] / 1e3:.0f} kPa)")
+        print(f"there C_z1 = {carrying['C_z1']:.0f} N/m and C_z1 + C_z2 = {carrying['C_z1'] + carrying['C_z2']:.0f} N/m,"
+              f" against {result.coefficients['C_z1']:.0f} and {result.coefficients['C_z1'] + result.coefficients['C_z2']:.0f} N/m"
+              f" at the design; the passive spring k_s = {problem.passive_parameters['spring_stiffness']:.0f} N/m")
+        """
+    ),
+    md(
+        """
+        The article's design is a spring of the right stiffness that would need a car
+        several times heavier. Section 6 asks for a design that carries this one.
+
+        ## 3. How it rides
+
+        Matching the body's displacement is the article's criterion; an engineer judges a
+        suspension by three others (`airspring.ride`, in every `result.json` and summary):
+
+        - **ride comfort**, the ISO 2631-1 frequency-weighted RMS body acceleration $a_w$. The
+          weighting $W_k$ for vertical vibration of a seated person counts the 4 to 10 Hz band,
+          where the human trunk resonates, in full and the 1 to 1.5 Hz body bounce at about half.
+          The standard's rough scale (Annex C): below 0.315 m/s² not uncomfortable, 0.5 to 1 m/s²
+          fairly uncomfortable, above 2 m/s² extremely uncomfortable;
+        - **working space**, the RMS and peak suspension travel, which must fit between the stops;
+        - **road holding**, the RMS dynamic tyre load over the static tyre load
+          $(m_s + m_u)\\,g$: the smaller, the steadier the grip.
+        """
+    ),
+    code(
+        """
+        frequencies = np.geomspace(0.1, 80.0, 400)
+        figure, axis = plt.subplots(figsize=(7, 3))
+        axis.loglog(frequencies, weighting_magnitude(frequencies, weighting="Wk"))
+        for f in (1.0, 8.0, 30.0):
+            value = float(weighting_magnitude(f, weighting="Wk"))
+            axis.plot(f, value, "o", color="tab:red")
+            axis.annotate(f"{f:g} Hz: {value:.2f}", (f, value), textcoords="offset points", xytext=(5, -14), fontsize=8)
+        axis.set_xlabel("frequency (Hz)")
+        axis.set_ylabel("|W_k|")
+        axis.set_title("ISO 2631-1 weighting W_k (vertical, seated)")
+        axis.grid(alpha=0.3, which="both")
+        plt.show()
+        """
+    ),
+    code(
+        """
+        METRICS = {"weighted_rms_acceleration": ("a_w (m/s²)", 1.0, ".2f"),
+                   "rms_suspension_travel": ("RMS travel (mm)", 1e3, ".1f"),
+                   "peak_suspension_travel": ("peak travel (mm)", 1e3, ".0f"),
+                   "rms_dynamic_tyre_load_ratio": ("RMS tyre load / static", 1.0, ".3f")}
+        header = ["road"] + [f"{label} {car}" for label, _, _ in METRICS.values() for car in ("passive", "air")]
+        rows = [[check.name] + [f"{check.ride[car][key] * scale:{fmt}}" for key, (_, scale, fmt) in METRICS.items()
+                                for car in ("passive", "air")] for check in checks]
+        markdown_table(header, rows)
+        """
+    ),
+    code(
+        """
+        weight = (problem.passive_parameters["sprung_mass"] + problem.passive_parameters["unsprung_mass"]) * 9.80665
+
+        def lift_off(tyre_force):
+            # the share of the time the dynamic tyre force is below minus the static load: a real wheel leaves the road
+            return float(np.mean(tyre_force < -weight))
+
+        def change(check, key):
+            return check.ride["air"][key] / check.ride["passive"][key] - 1
+
+        def by(check, key, less="lower", more="higher"):
+            value = change(check, key)
+            return f"{percent(abs(value))} {less if value < 0 else more}"
+
+        road = random_check
+        periodic = [check for check in checks if check.fitted]
+        display(Markdown(
+            f"**On the {road.name} road**, the only realistic one, the air car's $a_w$ is {by(road, 'weighted_rms_acceleration')}"
+            f" than the passive car's ({road.ride['air']['weighted_rms_acceleration']:.2f} against"
+            f" {road.ride['passive']['weighted_rms_acceleration']:.2f} m/s²), its RMS dynamic tyre load {by(road, 'rms_dynamic_tyre_load_ratio')},"
+            f" and its RMS suspension travel {by(road, 'rms_suspension_travel', 'smaller', 'larger')}"
+            f" (peak {road.ride['air']['peak_suspension_travel'] * 1e3:.0f} mm against {road.ride['passive']['peak_suspension_travel'] * 1e3:.0f} mm):"
+            " at these small strokes the pipe barely damps the body mode (section 4), so the body floats on the spring."
+            f" **The fitted roads** are violent: $a_w$ of {min(c.ride['passive']['weighted_rms_acceleration'] for c in periodic):.1f} to"
+            f" {max(c.ride['passive']['weighted_rms_acceleration'] for c in periodic):.1f} m/s² already in the passive car, far beyond"
+            " the standard's 2 m/s². On the square road the air car's dynamic tyre load is"
+            f" {square.ride['air']['rms_dynamic_tyre_load_ratio'] / square.ride['passive']['rms_dynamic_tyre_load_ratio']:.1f} times the passive"
+            f" car's, and its tyre force falls below minus the static load {percent(lift_off(square.air['tyre_force']))} of the time"
+            f" (the passive car's {percent(lift_off(passive_runs['square']['tyre_force']))}): there a real wheel would leave the road,"
+            " which the model's linear tyre does not (it pulls). Without the passive car's damper $c_s$, nothing but the tyre and"
+            " the pipe damps the wheel."
+        ))
+        """
+    ),
+    md(
+        r"""
+        ## 4. Where the equivalence holds: the map
+
+        The fit compares the two cars on three roads at one stroke (100 mm) and one frequency
+        (1 Hz). `equivalence_map` asks everywhere else: on sine roads $z_r = a \sin 2\pi f t$ over 8
+        strokes from 1 to 100 mm and 16 frequencies from 0.5 to 20 Hz, it finds each car's periodic
+        steady state (shooting: Newton on one period's periodicity condition, with CVODES and the
+        variational equations; the check by integrating until the cycle repeats is in
+        `tests/test_equivalence_map.py`), takes the first harmonic of the body displacement over the
+        road's, $H$, and reports the gain error of each air car against the passive car,
+        $20 \log_{10} |H_{air}| / |H_{passive}|$ in dB. Red: the air car transmits more; blue: less;
+        outlined: within 1 dB, which this project calls equivalent. The models are exact, the
+        design is the article's; one process per core.
+        """
+    ),
+    code(
+        """
+        atlas = equivalence_map(problem, result.design, workers=2, design_source="the article's case, identified above")
+        folder = Path(tempfile.mkdtemp(prefix="airspring-map-"))
+        json_path, png_path = write_equivalence_map(atlas, folder)
+        display(Image(filename=str(png_path)))
+        print("\\n".join(atlas.summary_lines()))
+        """
+    ),
+    code(
+        """
+        error = {car: atlas.error_db(car) for car in ("gensys", "polytropic")}
+        f, a = atlas.frequencies, atlas.strokes
+        passive_modes = modes(linearise(build_passive_quarter_car(), problem.passive_parameters)[0])
+        f_a, f_r = helmholtz_frequencies(result.design, problem.constants)
+        within = int(np.sum(np.abs(error["gensys"]) < atlas.limit_db))
+        body = int(np.argmin(np.abs(f - passive_modes[0][0])))
+        high = f > 5.0
+        hop = int(np.argmax(np.where(high, error["gensys"][0], -np.inf)))
+        below_high = np.mean(error["gensys"][:, high & (np.arange(f.size) != hop)] < 0)
+        share = "at every stroke" if below_high == 1 else f"at {percent(below_high)} of the points"
+        difference = np.abs(error["polytropic"] - error["gensys"])
+        i, j = np.unravel_index(np.nanargmax(difference), difference.shape)
+        display(Markdown(
+            f"**{within} of {error['gensys'].size} points** are within {atlas.limit_db:g} dB for GENSYS,"
+            f" {int(np.sum(np.abs(error['polytropic']) < atlas.limit_db))} for the polytropic model. Reading the map by columns:"
+            f"\\n\\n- **Below the body mode**, at {f[0]:g} Hz, both cars follow the road: the error is at most"
+            f" {np.max(np.abs(error['gensys'][:, 0])):.1f} dB at every stroke."
+            f"\\n- **At the body mode** (the passive car's {passive_modes[0][0]:.2f} Hz, damping ratio {passive_modes[0][1]:.2f};"
+            f" grid {f[body]:.2f} Hz) the air car transmits {error['gensys'][0, body]:+.1f} dB at {a[0] * 1e3:g} mm but"
+            f" {error['gensys'][-1, body]:+.1f} dB at {a[-1] * 1e3:g} mm. The pipe's loss is quadratic in the air's speed,"
+            " so at a small stroke it hardly damps and the body rings; the fit at 100 mm chose the damping that"
+            " matches there and only there."
+            f"\\n- **Between the body mode and 5 Hz** the pipe air resonates on the two volumes (Helmholtz: antiresonance"
+            f" {f_a:.2f} Hz, resonance {f_r:.2f} Hz at this design): at {a[0] * 1e3:g} mm the air car transmits"
+            f" {np.min(error['gensys'][0, (f > 1.2) & (f < f_r * 0.9)]):+.1f} dB near the antiresonance and"
+            f" {error['gensys'][0, int(np.argmin(np.abs(f - f_r)))]:+.1f} dB near the resonance; the larger strokes damp both."
+            f"\\n- **Above 5 Hz** the air car transmits less, {share} (a soft bag with a"
+            f" locked pipe, and no damper $c_s$ to carry force across), **except at wheel hop**: at {f[hop]:.1f} Hz"
+            f" (the passive car's wheel hop is {passive_modes[1][0]:.1f} Hz) it transmits {error['gensys'][0, hop]:+.1f} dB,"
+            " because only the tyre and the pipe damp the wheel."
+            f"\\n\\nGENSYS and the polytropic model differ by at most {difference[i, j]:.1f} dB, at {a[i] * 1e3:.0f} mm and"
+            f" {f[j]:.1f} Hz (wheel hop at the largest stroke, where the bag's volume changes most), and below 50 mm by at most"
+            f" {np.nanmax(np.where(a[:, None] < 0.05, difference, 0)):.2f} dB. So the map's verdict is the models' common one:"
+            " the equivalence is a single point in amplitude and frequency, not a property of the design. Map time:"
+            f" {atlas.wall_time:.0f} s."
+        ))
+        """
+    ),
+    md(
+        r"""
+        ## 5. What the bounds cost
+
+        Three parameters of the article's optimum sit at bounds of Table 1. Each bound's multiplier
+        is the price of that bound: by the envelope theorem, the derivative of the optimal
+        objective with respect to the bound is the multiplier divided by the scaling's slope there
+        (`airspring.analysis.bound_costs`, module notes). `bound_costs(result, resolve=False)` gives
+        that first-order price per 10 % move, from the solution alone. With `resolve=True` it also
+        re-solves the identification with each bound moved (two identifications per bound) and
+        reports both, which this notebook leaves out for time.
+        """
+    ),
+    code(
+        """
+        costs = bound_costs(result, resolve=False)
+        markdown_table(["parameter", "bound", "value", "multiplier", "dJ / d ln b (m²)", "relaxed 10 %: objective change"],
+                       [[c.parameter, c.side, f"{c.bound:g} {c.unit}", f"{c.multiplier:.3e}", f"{c.log_sensitivity:.3e}",
+                         f"{100 * c.relax.predicted_relative_change:+.2f} %"] for c in costs])
+        """
+    ),
+    code(
+        """
+        print(bound_costs_text(costs))
+        """
+    ),
+    code(
+        """
+        largest_cost = max(abs(c.relax.predicted_relative_change) for c in costs)
+        display(Markdown(
+            f"Relaxing any one of them by 10 % would lower the objective by at most {percent(largest_cost)} (first order): the bounds"
+            " are active but cheap. The box does not hold the fit back; the model does, as the map shows."
+        ))
+        """
+    ),
+    md(
+        """
+        ## 6. A buildable design
+
+        `problems/buildable.toml` keeps the article's passive car and Table 1 box and changes what
+        is asked of the air spring:
+
+        - the **polytropic** model is identified (`[air_spring] model = "polytropic"`), so the large
+          strokes are computed physically;
+        - the **static load** is enforced, $(p_i - p_{atm})\\,A_e = m_s g$: `identify` solves the free
+          case first, then the constrained one from the free design moved onto the condition;
+        - **sine roads of 10, 30 and 100 mm** at 1 Hz and a 30 mm square road, so that the fit must
+          hold at small strokes too;
+        - the **random road fitted**, not only checked; a 10 s horizon.
+
+        The polytropic model is undefined where the bag would bottom out, so a trial step of Ipopt
+        can land where the model gives NaN: CasADi then prints a warning, and Ipopt cuts the step
+        back. The warnings below are those, not failures.
+        """
+    ),
+    code(
+        """
+        buildable = load_problem(data_path("problems", "buildable"))   # problems/buildable.toml
+        print(buildable.title)
+        print("model:", buildable.air_spring_model, "| static load:", buildable.static_load, "| horizon:", buildable.horizon, "s")
+        print("roads:", ", ".join(case.name for case in buildable.roads))
+        built, built_checks, _ = identify_and_check(buildable)
+        comparison = built.diagnostics["static_load"]
+        """
+    ),
+    code(
+        """
+        def marked(space, design):
+            theta = space.to_unit(design)
+            return [f"{design[n]:.4g}" + (" (lower)" if t <= 1e-6 else " (upper)" if t >= 1 - 1e-6 else "")
+                    for n, t in zip(DESIGN_PARAMETERS, theta)]
+
+        designs = {"article (GENSYS)": (problem, result.design),
+                   "buildable, free": (buildable, comparison["free_design"]),
+                   "buildable, static load": (buildable, built.design)}
+        ratios = {label: static_load(d, p.constants, p.passive_parameters["sprung_mass"])["ratio"] for label, (p, d) in designs.items()}
+        columns = {label: marked(p.design, d) for label, (p, d) in designs.items()}
+        rows = [[f"${DESIGN_SYMBOLS[n]}$ ({UNITS[n]})", *(column[k] for column in columns.values())] for k, n in enumerate(DESIGN_PARAMETERS)]
+        rows.append(["load carried / corner weight", *(f"{r:.4f}" for r in ratios.values())])
+        rows.append(["objective (m², over its own roads)", f"{result.objective:.4e}", f"{comparison['free_objective']:.4e}", f"{comparison['objective']:.4e}"])
+        markdown_table(["", *designs], rows)
+        """
+    ),
+    code(
+        """
+        load_ratio = ratios["buildable, static load"]
+        assert abs(load_ratio - 1) < 1e-6, "the static-load design carries the corner"
+        fits = {fit.name: fit for fit in built.roads}
+        rows = []
+        for check in built_checks:
+            poly, gensys = check.resimulated["polytropic"], check.resimulated["gensys"]
+            rows.append([check.name, f"{comparison['free_nrmse'][check.name]:.3f}", f"{fits[check.name].nrmse:.3f}",
+                         f"{poly['nrmse']:.3f}", f"{gensys['nrmse']:.3f}", f"{poly['min_bag_volume_ratio']:.3f}"])
+        markdown_table(["road", "NRMSE free (collocation)", "NRMSE static load (collocation)", "static load, polytropic (integrator)",
+                        "static load, GENSYS (integrator)", "smallest bag volume / rest"], rows)
+        """
+    ),
+    code(
+        """
+        built_costs = bound_costs(built, resolve=False)
+        print(bound_costs_text(built_costs))
+        """
+    ),
+    code(
+        """
+        by_name = {check.name: check for check in built_checks}
+        small, large, rough = by_name["sine_10mm"], by_name["sine_100mm"], by_name["random"]
+        free = comparison["free_design"]
+        design = built.design
+        bag = "the largest bag the box allows" if built.at_bounds.get("bag_diameter") == "upper" else "a bag"
+        text = [
+            f"**What changes.** Carrying the corner with {bag} ($D_b$ = {design['bag_diameter']:.3g} m) takes"
+            f" {design['initial_pressure'] / 1e3:.0f} kPa absolute, against the article's {result.design['initial_pressure'] / 1e3:.0f} kPa"
+            f" (section 2: {carrying_pressure / 1e3:.0f} kPa for the article's {result.design['bag_diameter']:.3g} m bag)."
+            f" At {percent(design['initial_pressure'] / result.design['initial_pressure'])} of the pressure the stiffness must come"
+            f" from smaller volumes: the bag is {design['bag_height']:.3g} m high instead of {result.design['bag_height']:.3g} m and"
+            f" the reservoir {design['reservoir_volume'] * 1e3:.3g} l instead of {result.design['reservoir_volume'] * 1e3:.3g} l;"
+            f" the pipe is {design['pipe_length']:.3g} m long (article: {result.design['pipe_length']:.3g} m) with a"
+            f" {design['pipe_diameter'] * 1e3:.3g} mm bore ({result.design['pipe_diameter'] * 1e3:.3g} mm). At bounds: "
+            + ", ".join(f"{n} ({s})" for n, s in built.at_bounds.items()) + ".",
+            f"**What it costs.** The free polytropic optimum reaches an objective of {comparison['free_objective']:.3e} m², but at"
+            f" {free['initial_pressure'] / 1e3:.0f} kPa it would push {ratios['buildable, free']:.1f} times the corner's weight;"
+            f" carrying the car raises the objective to {comparison['objective']:.3e} m²,"
+            f" {comparison['objective'] / comparison['free_objective']:.1f} times as much. The static-load design carries"
+            f" {load_ratio:.6f} times the weight.",
+            f"**What it achieves.** Checked by the integrator with the physical model, the body follows the passive car to an"
+            f" NRMSE of {large.resimulated['polytropic']['nrmse']:.2f} on the 100 mm sine, {rough.resimulated['polytropic']['nrmse']:.2f}"
+            f" on the random road (the article's design, unfitted: {random_check.resimulated['polytropic']['nrmse']:.2f} on its 20 s of the"
+            " same class, speed and seed), but"
+            f" {small.resimulated['polytropic']['nrmse']:.2f} on the 10 mm sine. One design cannot match a linear damper at every"
+            " stroke with a quadratic pipe loss: the fit spreads the error over the strokes, and the small one, whose"
+            " body moves least, weighs least in a sum of squared errors."
+            f" On the 100 mm sine the bag's volume falls to {percent(large.resimulated['polytropic']['min_bag_volume_ratio'])} of its"
+            f" rest value (a {design['bag_height']:.3g} m bag against the article's {result.design['bag_height']:.3g} m), and GENSYS at"
+            f" the same design would report an NRMSE of {large.resimulated['gensys']['nrmse']:.2f} there: a fit the physical car does"
+            " not have, which is why this problem identifies with the polytropic model.",
+            f"**Ride on the random road** with the buildable design: $a_w$ {rough.ride['air']['weighted_rms_acceleration']:.2f} m/s²"
+            f" (passive {rough.ride['passive']['weighted_rms_acceleration']:.2f}), RMS travel"
+            f" {rough.ride['air']['rms_suspension_travel'] * 1e3:.1f} mm ({rough.ride['passive']['rms_suspension_travel'] * 1e3:.1f}),"
+            f" RMS tyre load ratio {rough.ride['air']['rms_dynamic_tyre_load_ratio']:.3f}"
+            f" ({rough.ride['passive']['rms_dynamic_tyre_load_ratio']:.3f}).",
+        ]
+        if built_costs:
+            dearest = max(built_costs, key=lambda c: abs(c.relax.predicted_relative_change))
+            text.append(
+                f"**The bound that matters now** is {dearest.parameter.replace('_', ' ')} at its {dearest.side} bound"
+                f" ({dearest.bound:g} {dearest.unit}): 10 % more room would lower the objective by about"
+                f" {percent(abs(dearest.relax.predicted_relative_change))} (first order), where no bound of the article's case was worth"
+                f" more than {percent(largest_cost)}."
+            )
+        display(Markdown("\\n\\n".join(text)))
+        """
+    ),
+    md(
+        """
+        **In short.** The article's design matches the passive car where it was fitted, in a model
+        that is not valid there (the bag's volume changes by more than a fifth), at a pressure that
+        would lift a car several times heavier, and only at the one stroke and frequency it was
+        fitted at. An air spring with a quadratic pipe loss cannot be a steel spring and a linear
+        damper at every amplitude; the buildable design is the honest compromise: it carries the
+        car, it is computed with the physical model, and its error is spread over the strokes an
+        engineer cares about, at a price the tables above state.
+        """
+    ),
+]
+
+
 NOTEBOOKS = {
     "01_article_reproduced.ipynb": ARTICLE,
     "02_model_tour.ipynb": TOUR,
     "03_identifiability_and_equivalent_designs.ipynb": FAMILY,
     "04_reuse_exported_functions.ipynb": REUSE,
+    "05_physical_equivalence.ipynb": PHYSICAL,
 }
 
 
