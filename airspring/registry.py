@@ -45,6 +45,16 @@ __all__ = [
     "POLYTROPIC_STATES",
     "POLYTROPIC_OUTPUTS",
     "TABLE1_BOX",
+    "FULL_CAR_CORNERS",
+    "FULL_CAR_AXLES",
+    "FULL_CAR_STATES",
+    "FULL_CAR_INPUTS",
+    "FULL_CAR_BODY_PARAMETERS",
+    "FULL_CAR_NONLINEARITIES",
+    "FULL_CAR_CORNER_PARAMETERS",
+    "FULL_CAR_PASSIVE_PARAMETERS",
+    "FULL_CAR_BODY_OUTPUTS",
+    "FULL_CAR_CORNER_OUTPUTS",
     "GRAVITY",
 ]
 
@@ -157,6 +167,18 @@ _ALL: tuple[Quantity, ...] = (
     _q("front_axle_distance", "m", "Distance from the centre of gravity to the front axle", "l_1", **_LENGTH),
     _q("rear_axle_distance", "m", "Distance from the centre of gravity to the rear axle", "l_2", **_LENGTH),
     _q("track_width", "m", "Track width", "b", **_LENGTH),
+    # states and outputs of the body of the full car (model.md section 9)
+    _q("body_heave", "m", "Heave of the body's centre of gravity from static equilibrium, upward positive", "z"),
+    _q("body_pitch", "rad", "Pitch of the body from static equilibrium, nose down positive", "theta"),
+    _q("body_roll", "rad", "Roll of the body from static equilibrium, left side up positive", "phi"),
+    _q("body_heave_velocity", "m/s", "Heave velocity of the body's centre of gravity", "z'"),
+    _q("body_pitch_rate", "rad/s", "Pitch rate of the body", "theta'"),
+    _q("body_roll_rate", "rad/s", "Roll rate of the body", "phi'"),
+    _q("body_heave_acceleration", "m/s^2", "Heave acceleration of the body's centre of gravity", "z''"),
+    _q("body_pitch_acceleration", "rad/s^2", "Pitch acceleration of the body", "theta''"),
+    _q("body_roll_acceleration", "rad/s^2", "Roll acceleration of the body", "phi''"),
+    _q("suspension_force", "N", "Suspension force of a corner, dynamic part, positive in tension (pulls the body down)",
+       "F_s"),
     # -- the air-spring design (Table 1; pressure absolute)
     _q("initial_pressure", "Pa", "Initial (static) pressure in bag and reservoir, absolute", "p_i",
        minimum=0.0, exclusive_minimum=True, maximum=1e8),
@@ -198,6 +220,32 @@ _ALL: tuple[Quantity, ...] = (
     _q("frequency", "Hz", "Road frequency"),
     _q("phase", "rad", "Road phase"),
     _q("offset", "m", "Road offset (height of the road's centre line)"),
+)
+
+#: The corners of the full car (as ``airspring.problem.parameter_sets.CORNER_NAMES``) and its axles.
+FULL_CAR_CORNERS: Final = ("front_left", "front_right", "rear_left", "rear_right")
+FULL_CAR_AXLES: Final = ("front", "rear")
+#: Quantities the full car has once per corner, named ``<name>_<corner>``.
+_PER_CORNER: Final = (
+    "wheel_displacement", "wheel_velocity", "internal_displacement", "internal_velocity", "pipe_air_displacement",
+    "pipe_air_velocity", "road_displacement", "road_rate", "unsprung_mass", "spring_stiffness", "damping_coefficient",
+    "tyre_stiffness", "tyre_damping_coefficient", "body_displacement", "suspension_travel", "suspension_force",
+    "tyre_force", "bag_volume_ratio",
+)
+
+
+def _copy(base: Quantity, suffix: str, where: str) -> Quantity:
+    return Quantity(f"{base.name}_{suffix}", base.unit, f"{base.meaning.rstrip('.')}, {where}",
+                    f"{base.symbol}_{suffix}" if base.symbol else "", base.default, base.minimum, base.maximum,
+                    base.exclusive_minimum, base.kind)
+
+
+_BY_NAME = {q.name: q for q in _ALL}
+_ALL = (
+    *_ALL,
+    *(_copy(_BY_NAME[n], c, f"{c.replace('_', '-')} corner of the full car") for c in FULL_CAR_CORNERS for n in _PER_CORNER),
+    *(_copy(_BY_NAME[n], a, f"{a} axle of the full car") for a in FULL_CAR_AXLES for n in (
+        "initial_pressure", "bag_diameter", "bag_height", "reservoir_volume", "pipe_length", "pipe_diameter")),
 )
 
 QUANTITIES: Final[Mapping[str, Quantity]] = MappingProxyType({q.name: q for q in _ALL})
@@ -340,6 +388,31 @@ POLYTROPIC_OUTPUTS: Final = (
     "reservoir_pressure",
 )
 
+#: The full car (model.md section 9): body, then wheels (front-left, front-right, rear-left, rear-right);
+#: an air corner adds its two internal states after these (see :mod:`airspring.physics.full_car`).
+FULL_CAR_BODY_STATES: Final = ("body_heave", "body_pitch", "body_roll")
+FULL_CAR_BODY_RATES: Final = ("body_heave_velocity", "body_pitch_rate", "body_roll_rate")
+FULL_CAR_STATES: Final = (
+    *FULL_CAR_BODY_STATES,
+    *(f"wheel_displacement_{c}" for c in FULL_CAR_CORNERS),
+    *FULL_CAR_BODY_RATES,
+    *(f"wheel_velocity_{c}" for c in FULL_CAR_CORNERS),
+)
+FULL_CAR_INPUTS: Final = tuple(f"{n}_{c}" for c in FULL_CAR_CORNERS for n in INPUTS)
+#: The vehicle's body parameters (Table 2), then each corner's wheel and tyre, then the common nonlinearity terms.
+FULL_CAR_BODY_PARAMETERS: Final = (
+    "sprung_mass", "roll_inertia", "pitch_inertia", "front_axle_distance", "rear_axle_distance", "track_width",
+)
+FULL_CAR_NONLINEARITIES: Final = (
+    "spring_nonlinearity", "damper_nonlinearity", "tyre_spring_nonlinearity", "tyre_damper_nonlinearity",
+)
+FULL_CAR_CORNER_PARAMETERS: Final = ("unsprung_mass", "tyre_stiffness", "tyre_damping_coefficient")
+FULL_CAR_PASSIVE_PARAMETERS: Final = ("spring_stiffness", "damping_coefficient")
+FULL_CAR_BODY_OUTPUTS: Final = (
+    *FULL_CAR_BODY_STATES, "body_heave_acceleration", "body_pitch_acceleration", "body_roll_acceleration",
+)
+FULL_CAR_CORNER_OUTPUTS: Final = ("body_displacement", "suspension_travel", "suspension_force", "tyre_force")
+
 #: The article's Table 1 box, the default search box of the design (pressure absolute, Pa).
 TABLE1_BOX: Final[Mapping[str, tuple[float, float]]] = MappingProxyType(
     {
@@ -355,7 +428,8 @@ TABLE1_BOX: Final[Mapping[str, tuple[float, float]]] = MappingProxyType(
 
 def _check() -> None:
     groups = (INPUTS, PASSIVE_STATES, PASSIVE_PARAMETERS, PASSIVE_OUTPUTS, DESIGN_PARAMETERS, CONSTANTS, COEFFICIENTS,
-              GENSYS_STATES, GENSYS_OUTPUTS, POLYTROPIC_STATES, POLYTROPIC_OUTPUTS, tuple(TABLE1_BOX))
+              GENSYS_STATES, GENSYS_OUTPUTS, POLYTROPIC_STATES, POLYTROPIC_OUTPUTS, tuple(TABLE1_BOX),
+              FULL_CAR_STATES, FULL_CAR_INPUTS, FULL_CAR_BODY_PARAMETERS, FULL_CAR_BODY_OUTPUTS)
     missing = sorted({n for group in groups for n in group} - set(QUANTITIES))
     if missing:  # pragma: no cover - a programming error caught at import
         raise RuntimeError(f"airspring.registry: names without a quantity: {', '.join(missing)}")

@@ -1,0 +1,434 @@
+"""The full car of the article's Table 2: seven degrees of freedom (model.md section 9).
+
+The body (mass ``M``, pitch inertia ``J_y``, roll inertia ``J_x``) heaves ``z``,
+pitches ``theta`` (nose down positive) and rolls ``phi`` (left side up positive);
+four wheels ``z_ui`` carry it. Corner ``i`` sits at ``(x_i, y_i)``: front
+``x = l_1``, rear ``x = -l_2``, left ``y = +b/2``, right ``y = -b/2``, and the
+body point above it moves (small angles)::
+
+    z_bi = z - x_i theta + y_i phi
+
+Each corner has a suspension force ``F_i`` (tension positive, as the quarter
+cars' ``F_s``/``F_a``: it pulls the body down when the corner is extended) of
+its deflection ``d_i = z_bi - z_ui``, and a tyre force ``F_ti`` of the tyre
+deflection ``e_i = z_ui - z_ri`` (:func:`airspring.physics.quarter_car.tyre_force`)::
+
+    M z''         = -sum F_i
+    J_y theta''   =  sum x_i F_i
+    J_x phi''     = -sum y_i F_i
+    m_ui z_ui''   =  F_i - F_ti
+
+The suspension of an axle (both its corners) is chosen when building:
+
+* ``"passive"``: the Table 2 spring and damper with their nonlinear terms, as the
+  passive quarter car, ``F = k_s (d + zeta_s d^3) + c_s (d' + zeta_c sgnsq(d'))``;
+* ``"gensys"``: the GENSYS air spring of model.md section 2 (states ``w, w'`` per
+  corner, named ``internal_displacement_<corner>``, ``internal_velocity_<corner>``);
+* ``"polytropic"``: the two-volume air spring of section 8 (states ``x_p, x_p'``
+  per corner, ``pipe_air_displacement_<corner>``, ``pipe_air_velocity_<corner>``).
+
+States: ``z, theta, phi``, the four wheel displacements, ``z', theta', phi'``, the
+four wheel velocities (14, :data:`~airspring.registry.FULL_CAR_STATES`), then
+each air corner's two internal states in corner order. Inputs: each corner's road
+displacement and rate, ``road_displacement_front_left, road_rate_front_left,
+..., road_rate_rear_right``. Parameters: the body's (``sprung_mass`` = M,
+``roll_inertia``, ``pitch_inertia``, ``front_axle_distance``,
+``rear_axle_distance``, ``track_width``), each corner's wheel and tyre
+(``unsprung_mass_<corner>``, ``tyre_stiffness_<corner>``,
+``tyre_damping_coefficient_<corner>``), the four common nonlinearity
+coefficients, then each passive corner's ``spring_stiffness_<corner>`` and
+``damping_coefficient_<corner>`` and each air axle's six design parameters
+``<design>_<axle>`` (left equals right). Corners are ``front_left, front_right,
+rear_left, rear_right``.
+
+The jump map takes a vector of four road jumps (one per corner, in corner
+order) and kicks each wheel's velocity by ``c_ti jump_i / m_ui`` (model.md
+section 4). :func:`airspring.simulate` drives one road input pair and a scalar
+jump, so it does not take this model; integrate it with ``casadi.integrator`` on
+``model.rhs`` (``tests/test_full_car.py`` does).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from airspring.errors import ParameterError
+from airspring.physics.gensys import coefficient_expressions
+from airspring.physics.model import Model, check_smoothing, symbols
+from airspring.physics.polytropic import _checked_constants, air_spring_expressions
+from airspring.physics.quarter_car import tyre_force
+from airspring.physics.smooth import sgnpow, sgnsq
+from airspring.registry import (
+    DESIGN_PARAMETERS,
+    FULL_CAR_AXLES,
+    FULL_CAR_BODY_OUTPUTS,
+    FULL_CAR_BODY_PARAMETERS,
+    FULL_CAR_CORNER_OUTPUTS,
+    FULL_CAR_CORNER_PARAMETERS,
+    FULL_CAR_CORNERS,
+    FULL_CAR_INPUTS,
+    FULL_CAR_NONLINEARITIES,
+    FULL_CAR_PASSIVE_PARAMETERS,
+    FULL_CAR_STATES,
+    units,
+)
+
+__all__ = [
+    "CORNERS",
+    "SUSPENSIONS",
+    "MOTIONS",
+    "FullCarModel",
+    "build_full_car",
+    "corner_geometry",
+    "full_car_parameters",
+    "linearise_full_car",
+    "full_car_modes",
+    "passive_modes",
+]
+
+CORNERS = FULL_CAR_CORNERS
+SUSPENSIONS = ("passive", "gensys", "polytropic")
+#: The motions a mode can be dominated by, from the eigenvector's kinetic-energy shares.
+MOTIONS = ("heave", "pitch", "roll", "wheel_hop")
+#: Internal states per air corner, by suspension.
+_INTERNAL = {
+    "gensys": ("internal_displacement", "internal_velocity"),
+    "polytropic": ("pipe_air_displacement", "pipe_air_velocity"),
+}
+
+
+def _axle(corner: str) -> str:
+    return corner.split("_")[0]
+
+
+@dataclass(frozen=True, eq=False)
+class FullCarModel(Model):
+    """A :class:`~airspring.physics.model.Model` of the full car.
+
+    As the quarter cars' model, except that ``jump_size`` is a column of four
+    jumps (one per corner's road) and :meth:`initial_state` sets the body's heave
+    and the wheels.
+    """
+
+    def initial_state(self, road_displacement: float = 0.0) -> np.ndarray:
+        """At rest on a flat road of height ``road_displacement`` on all four corners.
+
+        Heave and wheels equal it, pitch, roll and internal states are zero: no
+        spring is deflected, an equilibrium for a constant road.
+        """
+        state = np.zeros(self.n_states)
+        state[self.state_index("body_heave")] = road_displacement
+        for corner in CORNERS:
+            state[self.state_index(f"wheel_displacement_{corner}")] = road_displacement
+        return state
+
+
+def corner_geometry(values: Mapping[str, Any], corner: str) -> tuple[Any, Any]:
+    """``(x_i, y_i)`` of a corner: front ``l_1``, rear ``-l_2``; left ``b/2``, right ``-b/2``."""
+    x = values["front_axle_distance"] if corner.startswith("front") else -values["rear_axle_distance"]
+    y = values["track_width"] / 2 if corner.endswith("left") else -values["track_width"] / 2
+    return x, y
+
+
+def _check_suspension(axle: str, kind: str) -> None:
+    if kind not in SUSPENSIONS:
+        raise ParameterError(f"{axle} suspension must be one of {', '.join(SUSPENSIONS)}; got {kind!r}")
+
+
+def _parameter_names(front: str, rear: str) -> tuple[str, ...]:
+    kinds = {"front": front, "rear": rear}
+    names = [*FULL_CAR_BODY_PARAMETERS]
+    names += [f"{n}_{c}" for c in CORNERS for n in FULL_CAR_CORNER_PARAMETERS]
+    names += list(FULL_CAR_NONLINEARITIES)
+    names += [f"{n}_{c}" for c in CORNERS if kinds[_axle(c)] == "passive" for n in FULL_CAR_PASSIVE_PARAMETERS]
+    names += [f"{n}_{a}" for a in FULL_CAR_AXLES if kinds[a] != "passive" for n in DESIGN_PARAMETERS]
+    return tuple(names)
+
+
+def build_full_car(
+    vehicle: Any = None,
+    *,
+    front: str = "passive",
+    rear: str = "passive",
+    constants: Mapping[str, float] | None = None,
+    smoothing: str = "exact",
+    eps: float = 1e-3,
+) -> FullCarModel:
+    """Build the seven-degree-of-freedom full car as CasADi symbols (module notes).
+
+    Parameters
+    ----------
+    vehicle : Vehicle, optional
+        The parameter set (:func:`airspring.problem.parameter_sets.load_vehicle`);
+        the model holds symbols only, so it is used for ``settings["vehicle"]``
+        (its source) alone. Numbers come from :func:`full_car_parameters`.
+    front, rear : {"passive", "gensys", "polytropic"}
+        The suspension of each axle.
+    constants : mapping, optional
+        The air-spring constants of model.md section 2 (built-in when omitted);
+        ``flow_exponent`` is beta for both air springs.
+    smoothing : {"exact", "smooth"}
+        The ``v |v|`` and ``|v|^beta sign(v)`` terms exact, or their stand-ins of width ``eps``.
+    eps : float
+        Smoothing width (m/s).
+
+    Examples
+    --------
+    >>> model = build_full_car(front="gensys")
+    >>> model.n_states, model.states[-1]
+    (18, 'internal_velocity_front_right')
+    """
+    _check_suspension("front", front)
+    _check_suspension("rear", rear)
+    check_smoothing(smoothing, eps)
+    kinds = {"front": front, "rear": rear}
+    air = front != "passive" or rear != "passive"
+    values = _checked_constants(constants) if air else None
+    beta = values["flow_exponent"] if values else None
+
+    internal = tuple(
+        f"{n}_{c}" for c in CORNERS if kinds[_axle(c)] != "passive" for n in _INTERNAL[kinds[_axle(c)]]
+    )
+    state_names = (*FULL_CAR_STATES, *internal)
+    parameter_names = _parameter_names(front, rear)
+    x, xs = symbols(state_names)
+    u, us = symbols(FULL_CAR_INPUTS)
+    p, ps = symbols(parameter_names)
+    width = ca.SX.sym("eps")
+    used_width = width if smoothing == "smooth" else None
+
+    heave, pitch, roll = xs["body_heave"], xs["body_pitch"], xs["body_roll"]
+    heave_rate, pitch_rate, roll_rate = xs["body_heave_velocity"], xs["body_pitch_rate"], xs["body_roll_rate"]
+    heave_force, pitch_moment, roll_moment = ca.SX(0), ca.SX(0), ca.SX(0)
+    wheel_accelerations, internal_rates, corner_outputs, extra_outputs = [], {}, {}, {}
+    for corner in CORNERS:
+        kind = kinds[_axle(corner)]
+        x_i, y_i = corner_geometry(ps, corner)
+        body_point = heave - x_i * pitch + y_i * roll  # z_bi
+        body_point_rate = heave_rate - x_i * pitch_rate + y_i * roll_rate
+        wheel, wheel_rate = xs[f"wheel_displacement_{corner}"], xs[f"wheel_velocity_{corner}"]
+        deflection, deflection_rate = body_point - wheel, body_point_rate - wheel_rate  # d_i, d_i'
+        if kind == "passive":
+            force = ps[f"spring_stiffness_{corner}"] * (
+                deflection + ps["spring_nonlinearity"] * deflection**3
+            ) + ps[f"damping_coefficient_{corner}"] * (
+                deflection_rate + ps["damper_nonlinearity"] * sgnsq(deflection_rate, used_width)
+            )
+        else:
+            design = {n: ps[f"{n}_{_axle(corner)}"] for n in DESIGN_PARAMETERS}
+            first, second = (xs[f"{n}_{corner}"] for n in _INTERNAL[kind])
+            if kind == "gensys":
+                coeff = coefficient_expressions(design, values)
+                branch = deflection - first
+                force = coeff["C_z1"] * deflection + coeff["C_z2"] * branch
+                internal_rates[first.name()] = second
+                internal_rates[second.name()] = (
+                    coeff["C_z2"] * branch - coeff["b_z"] * sgnpow(second, beta, used_width)
+                ) / coeff["M"]
+            else:
+                spring = air_spring_expressions(deflection, first, second, design, values, used_width)
+                force = spring["air_spring_force"]
+                internal_rates[first.name()] = second
+                internal_rates[second.name()] = spring["pipe_air_acceleration"]
+                extra_outputs[f"bag_volume_ratio_{corner}"] = spring["bag_volume_ratio"]
+        tyre_values = {
+            "tyre_stiffness": ps[f"tyre_stiffness_{corner}"],
+            "tyre_damping_coefficient": ps[f"tyre_damping_coefficient_{corner}"],
+            "tyre_spring_nonlinearity": ps["tyre_spring_nonlinearity"],
+            "tyre_damper_nonlinearity": ps["tyre_damper_nonlinearity"],
+        }
+        f_tyre = tyre_force(
+            wheel - us[f"road_displacement_{corner}"], wheel_rate - us[f"road_rate_{corner}"], tyre_values, used_width
+        )
+        heave_force -= force
+        pitch_moment += x_i * force
+        roll_moment -= y_i * force
+        wheel_accelerations.append((force - f_tyre) / ps[f"unsprung_mass_{corner}"])
+        corner_outputs[corner] = {
+            "body_displacement": body_point,
+            "suspension_travel": deflection,
+            "suspension_force": force,
+            "tyre_force": f_tyre,
+        }
+    heave_acceleration = heave_force / ps["sprung_mass"]
+    pitch_acceleration = pitch_moment / ps["pitch_inertia"]
+    roll_acceleration = roll_moment / ps["roll_inertia"]
+    xdot = ca.vertcat(
+        heave_rate,
+        pitch_rate,
+        roll_rate,
+        *(xs[f"wheel_velocity_{c}"] for c in CORNERS),
+        heave_acceleration,
+        pitch_acceleration,
+        roll_acceleration,
+        *wheel_accelerations,
+        *(internal_rates[n] for n in internal),
+    )
+
+    jump = ca.SX.sym("jump_size", len(CORNERS))
+    kick = ca.SX.zeros(x.numel())
+    for k, corner in enumerate(CORNERS):
+        kick[state_names.index(f"wheel_velocity_{corner}")] = (
+            ps[f"tyre_damping_coefficient_{corner}"] * jump[k] / ps[f"unsprung_mass_{corner}"]
+        )
+
+    outputs: dict[str, Any] = dict(
+        zip(FULL_CAR_BODY_OUTPUTS, (heave, pitch, roll, heave_acceleration, pitch_acceleration, roll_acceleration))
+    )
+    for corner in CORNERS:
+        for name in FULL_CAR_CORNER_OUTPUTS:
+            outputs[f"{name}_{corner}"] = corner_outputs[corner][name]
+    outputs.update(extra_outputs)
+    name = f"full_car_{front}_{rear}"
+    names = (*state_names, *FULL_CAR_INPUTS, *parameter_names, *outputs)
+    return FullCarModel(
+        name=name,
+        states=state_names,
+        inputs=FULL_CAR_INPUTS,
+        parameters=parameter_names,
+        outputs=tuple(outputs),
+        x=x,
+        u=u,
+        p=p,
+        eps=width,
+        xdot=xdot,
+        output_expressions=outputs,
+        jump_size=jump,
+        x_after_jump=x + kick,
+        settings={
+            "smoothing": smoothing,
+            "eps": float(eps),
+            "front": front,
+            "rear": rear,
+            "beta": beta,
+            "constants": values,
+            "vehicle": getattr(vehicle, "source", None),
+        },
+        units=units(names),
+    )
+
+
+def full_car_parameters(
+    vehicle: Any,
+    *,
+    front: str = "passive",
+    rear: str = "passive",
+    designs: Mapping[str, Mapping[str, float]] | None = None,
+) -> dict[str, float]:
+    """The parameters of :func:`build_full_car` from a vehicle (and an air design per air axle).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The full-car parameter set (Table 2: ``models/article_vehicle.toml``).
+    front, rear : {"passive", "gensys", "polytropic"}
+        As for :func:`build_full_car`.
+    designs : mapping, optional
+        ``{"front": design, "rear": design}``, each the six design parameters by
+        name; needed for each air axle.
+
+    Returns
+    -------
+    dict
+        Exactly the model's parameter names, in its order.
+    """
+    _check_suspension("front", front)
+    _check_suspension("rear", rear)
+    kinds = {"front": front, "rear": rear}
+    designs = dict(designs or {})
+    values: dict[str, float] = {n: float(getattr(vehicle, n)) for n in FULL_CAR_BODY_PARAMETERS}
+    for corner in CORNERS:
+        chosen = vehicle.corners[corner]
+        for n in (*FULL_CAR_CORNER_PARAMETERS, *FULL_CAR_PASSIVE_PARAMETERS):
+            values[f"{n}_{corner}"] = float(getattr(chosen, n))
+    for n in FULL_CAR_NONLINEARITIES:
+        values[n] = float(vehicle.nonlinearity[n.replace("_nonlinearity", "")])
+    for axle in FULL_CAR_AXLES:
+        if kinds[axle] == "passive":
+            continue
+        if axle not in designs:
+            raise ParameterError(f"the {axle} axle is {kinds[axle]}: designs must give its six design parameters")
+        missing = [n for n in DESIGN_PARAMETERS if n not in designs[axle]]
+        if missing:
+            raise ParameterError(f"design of the {axle} axle is missing {', '.join(missing)}")
+        for n in DESIGN_PARAMETERS:
+            values[f"{n}_{axle}"] = float(designs[axle][n])
+    names = _parameter_names(front, rear)
+    return {n: values[n] for n in names}
+
+
+def linearise_full_car(
+    model: Model, parameters: Mapping[str, float], *, state: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``A = df/dx`` and ``B = df/du`` at a state (at rest on a flat road by default)."""
+    p = model.parameter_vector(parameters)
+    x = model.initial_state() if state is None else np.asarray(state, dtype=float).ravel()
+    u = np.zeros(model.u.numel())
+    xdot = model._fixed_eps(model.xdot)
+    jacobians = ca.Function("full_car_jacobians", [model.x, model.u, model.p],
+                            [ca.jacobian(xdot, model.x), ca.jacobian(xdot, model.u)])
+    a, b = jacobians(x, u, p)
+    return np.array(a, dtype=float), np.array(b, dtype=float)
+
+
+def _energy_shares(model: Model, parameters: Mapping[str, float], vector: np.ndarray) -> dict[str, float]:
+    """Kinetic-energy shares of heave, pitch, roll and the wheels in an eigenvector's velocities."""
+    velocity = {n: vector[model.states.index(n)] for n in model.states}
+    energy = {
+        "heave": parameters["sprung_mass"] * abs(velocity["body_heave_velocity"]) ** 2,
+        "pitch": parameters["pitch_inertia"] * abs(velocity["body_pitch_rate"]) ** 2,
+        "roll": parameters["roll_inertia"] * abs(velocity["body_roll_rate"]) ** 2,
+        "wheel_hop": sum(
+            parameters[f"unsprung_mass_{c}"] * abs(velocity[f"wheel_velocity_{c}"]) ** 2 for c in CORNERS
+        ),
+    }
+    total = sum(energy.values())
+    return {k: float(v / total) if total > 0 else math.nan for k, v in energy.items()}
+
+
+def full_car_modes(model: Model, parameters: Mapping[str, float]) -> list[dict[str, Any]]:
+    """The modes of the full car linearised at rest, sorted by frequency.
+
+    Each complex pair ``lambda`` (reported once, ``Im > 0``) and each real
+    eigenvalue gives ``frequency_hz = |lambda| / (2 pi)``, ``damping_ratio =
+    -Re(lambda) / |lambda|`` (1 for a real one), ``eigenvalue``,
+    ``energy_shares`` (the kinetic energy of heave, pitch, roll and the four
+    wheels in the eigenvector, over their sum; an air corner's internal states
+    are not counted) and ``motion``, the largest share.
+    """
+    a, _ = linearise_full_car(model, parameters)
+    eigenvalues, vectors = np.linalg.eig(a)
+    result = []
+    for k, value in enumerate(eigenvalues):
+        magnitude = abs(value)
+        if value.imag < -1e-9 * magnitude:
+            continue  # the conjugate of a reported mode
+        shares = _energy_shares(model, parameters, vectors[:, k])
+        result.append(
+            {
+                "frequency_hz": float(magnitude / (2 * math.pi)),
+                "damping_ratio": float(-value.real / magnitude) if magnitude > 0 else math.nan,
+                "motion": max(shares, key=shares.get),
+                "eigenvalue": complex(value),
+                "energy_shares": shares,
+            }
+        )
+    return sorted(result, key=lambda mode: mode["frequency_hz"])
+
+
+def passive_modes(vehicle: Any) -> list[dict[str, Any]]:
+    """The passive full car's modes: a list of ``{frequency_hz, damping_ratio, motion}``.
+
+    From the 14 x 14 state matrix of :func:`build_full_car` with both axles
+    passive at rest (the ``zeta`` terms have zero slope there), sorted by frequency;
+    ``motion`` is the one of :data:`MOTIONS` with the largest kinetic-energy share.
+    """
+    model = build_full_car(vehicle)
+    modes = full_car_modes(model, full_car_parameters(vehicle))
+    return [{k: mode[k] for k in ("frequency_hz", "damping_ratio", "motion")} for mode in modes]
