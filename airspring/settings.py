@@ -93,7 +93,7 @@ class SmoothingSettings:
 FIXED_IPOPT_OPTIONS: dict[str, Any] = {"linear_solver": "mumps", "bound_relax_factor": 0.0}
 
 #: Solver settings that are airspring's, not Ipopt's.
-_NOT_IPOPT = ("hessian", "hessian_regularisation", "gauss_newton_max_iter")
+_NOT_IPOPT = ("hessian", "hessian_regularisation", "gauss_newton_max_iter", "exact_retry")
 
 
 @dataclass(frozen=True)
@@ -133,6 +133,10 @@ class SolverSettings:
         "exact Hessian, which gets the rest of max_iter.",
         minimum=1,
         maximum=100000,
+    )
+    exact_retry: bool = _setting(
+        True, "", "With Gauss-Newton: redo a solve that fails with the exact Hessian (half of max_iter each); "
+        "false: Gauss-Newton alone, with all of max_iter.",
     )
     hessian_regularisation: float = _setting(
         1e-6,
@@ -183,11 +187,16 @@ class MultistartSettings:
         20.0, "1/s", "Mesh of each exploring start (coarser than the final mesh: cheap).", minimum=1.0, maximum=2000.0
     )
     max_iter: int = _setting(
-        100, "", "Ipopt iterations allowed to each exploring start (Gauss-Newton, then the exact Hessian: half each).",
+        100, "", "Ipopt iterations allowed to each exploring start (with exact_retry: Gauss-Newton, then the exact "
+        "Hessian, half each).",
         minimum=1, maximum=100000,
     )
     refine: int = _setting(3, "", "How many of the best distinct optima are refined on the final mesh.", minimum=1,
                            maximum=100)
+    exact_retry: bool = _setting(
+        False, "", "Redo an exploring start that fails with Gauss-Newton with the exact Hessian (2.5 times slower; "
+        "on the article's case it rescues 6 of 16 failed starts and finds no other optimum: docs/performance.md).",
+    )
 
 
 @dataclass(frozen=True)

@@ -30,9 +30,14 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", help="write the figures to this file")
+    parser.add_argument("--exact-retry", action="store_true",
+                        help="exploring starts that fail with Gauss-Newton are redone exactly (multistart.exact_retry)")
     arguments = parser.parse_args()
     problem = load_problem(None)
+    if arguments.exact_retry:
+        problem = problem.with_options(multistart={"exact_retry": True})
     print(f"multistart benchmark: {problem.source}, {arguments.starts} starts + the guess, {arguments.workers} workers, "
+          f"exact retry {problem.multistart.exact_retry}, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
 
     clock = time.perf_counter()

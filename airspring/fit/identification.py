@@ -395,13 +395,19 @@ class _Solvers:
         self.made: dict[tuple[str, bool], Any] = {}
 
     def attempts(self) -> tuple[str, ...]:
-        """The Hessians tried in turn: the problem's, then the exact one if that was Gauss-Newton."""
-        return ("gauss-newton", "exact") if self.problem.solver.hessian == "gauss-newton" else ("exact",)
+        """The Hessians tried in turn: the problem's, then the exact one if that was Gauss-Newton
+        (unless ``solver.exact_retry`` is off)."""
+        settings = self.problem.solver
+        if settings.hessian != "gauss-newton":
+            return ("exact",)
+        return ("gauss-newton", "exact") if settings.exact_retry else ("gauss-newton",)
 
     def gauss_newton_budget(self) -> int:
         """Iterations of a Gauss-Newton attempt: ``gauss_newton_max_iter``, at most half of
         ``max_iter``, so that a start that fails both ways costs ``max_iter`` in all."""
         settings = self.problem.solver
+        if not settings.exact_retry:
+            return settings.max_iter
         return max(min(settings.gauss_newton_max_iter, settings.max_iter // 2), 1)
 
     def get(self, hessian: str, *, warm: bool) -> Any:

@@ -97,7 +97,7 @@ def exploration_problem(problem: Problem) -> Problem:
     problem, and only refined results are reported as optima."""
     settings = problem.multistart
     mesh = {"intervals_per_second": settings.intervals_per_second, "coarse_intervals_per_second": 0.0}
-    solver = {"max_iter": settings.max_iter}
+    solver = {"max_iter": settings.max_iter, "exact_retry": settings.exact_retry and problem.solver.exact_retry}
     horizon = settings.horizon
     horizon = problem.horizon if horizon <= 0 else min(horizon, problem.horizon)
     return problem.with_options(mesh=mesh, eps_schedule=tuple(problem.eps_schedule[:1]), solver=solver, horizon=horizon)
