@@ -66,6 +66,9 @@ class RunOptions:
         Compute the identifiability report (always done with a multistart).
     equivalent : sequence of (criterion, value)
         Equivalent-design requests, as :func:`airspring.analysis.equivalent.parse_request` gives them.
+    bound_costs : bool
+        Check what each active bound costs by re-solving with the bound moved 10 % both ways
+        (the first-order costs, from the multipliers, are always reported).
     problem_file : str, optional
         The problem's file (absolute), recorded in a multistart's settings so that
         ``--resume DIR`` alone finds it.
@@ -78,6 +81,7 @@ class RunOptions:
     resume: Path | None = None
     identifiability: bool = False
     equivalent: Sequence[tuple[str, Any]] = ()
+    bound_costs: bool = False
     problem_file: str | None = None
 
     @property
@@ -94,6 +98,7 @@ class RunReport:
     timing: dict[str, float] = field(default_factory=dict)
     multistart: Any = None
     identifiability: Any = None
+    bound_costs: list[Any] | None = None
     equivalents: list[tuple[Any, dict[str, float] | None]] = field(default_factory=list)
     document: dict[str, Any] = field(default_factory=dict)
     #: Parts after the fit that failed (an analysis, the figures), one sentence each.
@@ -380,6 +385,12 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
         report.identifiability = _after_fit(report, "identifiability", lambda: identifiability_report(result))
         if report.identifiability is not None:
             report.document["identifiability_report"] = report.identifiability.to_dict()
+    if result.success:
+        from airspring.analysis.bound_costs import bound_costs
+
+        report.bound_costs = _after_fit(report, "bound costs", lambda: bound_costs(result, resolve=options.bound_costs))
+        if report.bound_costs is not None:
+            report.document["bound_costs"] = [cost.to_dict() for cost in report.bound_costs]
     if result.success and options.equivalent:
         from airspring.analysis.equivalent import equivalent_designs, response_check
 

@@ -386,6 +386,11 @@ def test_default_run(tmp_path):
         for car in ("passive", "air"):
             assert set(road["ride"][car]) >= {"weighted_rms_acceleration", "rms_suspension_travel",
                                               "peak_suspension_travel", "rms_dynamic_tyre_load_ratio"}
+    # what the three active bounds cost, first order (the re-solves are tests/test_bound_costs.py's)
+    costs = {cost["parameter"]: cost for cost in document["bound_costs"]}
+    assert set(costs) == set(document["at_bounds"]) == {"bag_diameter", "bag_height", "pipe_length"}
+    for cost in costs.values():
+        assert cost["side"] == "upper" and cost["sensitivity"] < 0  # relaxing an upper bound can only help
     sine = document["roads"][0]
     assert sine["resimulated"]["gensys"]["nrmse"] == pytest.approx(sine["validation"]["nrmse"], rel=1e-12)
     # model.md section 8: the bag falls to about 78 % on the sine road, the polytropic NRMSE is about 1.8x GENSYS's

@@ -91,6 +91,12 @@ def _parser(prog: str) -> argparse.ArgumentParser:
         action="store_true",
         help="sensitivity rank, correlations and free design combinations at the optimum (always with --starts)",
     )
+    group.add_argument(
+        "--bound-costs",
+        action="store_true",
+        help="check what each active bound costs by re-solving with it moved 10 %% both ways "
+        "(the first-order costs from the multipliers are always printed)",
+    )
     return parser
 
 
@@ -157,6 +163,7 @@ def _main(arguments: argparse.Namespace, guard: Guard) -> int:
         scheduler=arguments.scheduler,
         resume=arguments.resume,
         identifiability=arguments.identifiability,
+        bound_costs=arguments.bound_costs,
         equivalent=requests,
         problem_file=None if problem_file is None else str(Path(problem_file).resolve()),
     )
@@ -168,6 +175,7 @@ def _main(arguments: argparse.Namespace, guard: Guard) -> int:
     requested = arguments.out if arguments.out is not None else arguments.resume
     folder = output_folder(requested if requested is not None else _default_folder(), guard)
 
+    from airspring.analysis.bound_costs import bound_costs_text
     from airspring.output.progress import ProgressBar
     from airspring.output.text import equivalent_text, identifiability_text, multistart_text, summary_text
     from airspring.pipeline import run
@@ -198,6 +206,8 @@ def _main(arguments: argparse.Namespace, guard: Guard) -> int:
                   + ", ".join(f"{road} {gap:.1e} m" for road, gap in difference.items()))
     timing = report.timing
     print(summary_text(report.result, report.checks))
+    if report.bound_costs is not None:
+        print(bound_costs_text(report.bound_costs))
     print(f"timing: build {timing['build']:.1f} s, solve {timing['solve']:.1f} s, validate {timing['validate']:.1f} s")
     print(f"outputs: {folder}")
     if report.failures:
