@@ -2,8 +2,9 @@
 
 The cars, one module each: :mod:`.quarter_car` (passive, model.md section 1),
 :mod:`.gensys` (the GENSYS air spring, section 2) and :mod:`.polytropic` (the
-polytropic two-volume air spring, section 8). Their builders are importable from
-here; names are imported on first use.
+polytropic two-volume air spring, section 8), and :mod:`.full_car` (the seven
+degrees of freedom car of Table 2, section 9). Their builders are importable
+from here; names are imported on first use.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ _EXPORTS = {
     "simulate_polytropic": "airspring.physics.polytropic",
     "smallest_bag_volume_ratio": "airspring.physics.polytropic",
     "check_volumes": "airspring.physics.polytropic",
+    "build_full_car": "airspring.physics.full_car",
+    "passive_modes": "airspring.physics.full_car",
 }
 
 __all__ = list(_EXPORTS)
