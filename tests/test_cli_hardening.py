@@ -28,31 +28,7 @@ from airspring.cli.identify import main
 from airspring.storage import dumps_strict, loads_strict, remove_stale_temporaries, write_atomic
 
 REPO = Path(__file__).resolve().parents[1]
-CSV_COLUMNS = ["time", "road_displacement", "passive_body_displacement", "air_body_displacement",
-               "air_body_displacement_collocation", "error"]
-
-# Two roads, 2 s: solves in a few seconds (tests/test_cli.py explains the mesh).
-SHORT = """\
-title = "short test problem"
-horizon = 2.0
-
-[[roads]]
-kind = "sine"
-amplitude = 0.1
-frequency = 1.0
-
-[[roads]]
-kind = "square"
-amplitude = 0.1
-frequency = 1.0
-
-[mesh]
-intervals_per_second = 40.0
-coarse_intervals_per_second = 20.0
-
-[smoothing]
-eps = [1e-2, 1e-3]
-"""
+from cli_support import CSV_COLUMNS, SHORT  # noqa: E402  (tests/ is on the path)
 
 RANDOM_CHECK = """
 [[checks]]

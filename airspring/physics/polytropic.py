@@ -329,7 +329,8 @@ def _build(constants: Mapping[str, float] | None, smoothing: str, eps: float, ou
         "bag_pressure": spring["bag_pressure"],
         "reservoir_pressure": spring["reservoir_pressure"],
     }
-    assert tuple(outputs) == POLYTROPIC_OUTPUTS
+    if tuple(outputs) != POLYTROPIC_OUTPUTS:  # the registry and the equations must agree
+        raise ParameterError(f"polytropic outputs {tuple(outputs)} differ from the registry's {POLYTROPIC_OUTPUTS}")
     return make_model(
         "polytropic_quarter_car",
         states=POLYTROPIC_STATES,
