@@ -542,3 +542,23 @@ def test_checked_simulation_inside_the_domain_is_the_model_own():
     assert polytropic.smallest_bag_volume_ratio(checked) > polytropic.DOMAIN_MARGIN
     for name in ("body_displacement", "pipe_air_displacement", "bag_pressure"):
         assert_allclose(checked[name], plain[name], rtol=1e-7, atol=1e-9 * np.max(np.abs(plain[name])))
+
+
+@pytest.mark.slow
+def test_a_polytropic_identification_is_validated_by_the_polytropic_car_and_says_what_it_sees(article):
+    """[air_spring] model = "polytropic": the NLP collocates the polytropic car, CVODES checks it
+    with the same model (gaps below the limit), GENSYS re-simulates it, and the report's note on
+    identifiability is the polytropic one (five combinations), not GENSYS's four coefficients."""
+    from airspring.pipeline import run
+
+    problem = article.with_options(horizon=4.0, air_spring_model="polytropic")
+    report = run(problem)
+    assert report.result.success, report.result.message
+    assert report.validated, report.failures
+    document = report.document
+    assert document["air_spring_model"] == "polytropic"
+    assert "five combinations" in document["identifiability"]
+    for road in document["roads"]:
+        assert road["validation"]["max_collocation_gap"] < problem.validation.max_gap
+        assert road["resimulated"]["polytropic"]["nrmse"] == pytest.approx(road["validation"]["nrmse"], rel=1e-12)
+        assert road["resimulated"]["gensys"]["nrmse"] > 0

@@ -21,7 +21,7 @@ import numpy as np
 from airspring import __version__
 from airspring.analysis.validation import NRMSE_AGREEMENT, RoadValidation, validation_passed
 from airspring.fit.identification import IdentificationResult
-from airspring.output.text import FOUR_COEFFICIENTS_NOTE
+from airspring.output.text import identifiability_note
 from airspring.physics.gensys import static_load
 from airspring.registry import COEFFICIENTS, DESIGN_PARAMETERS, unit
 
@@ -104,7 +104,7 @@ def result_document(
             "max_gap_limit": problem.validation.max_gap,
             "nrmse_agreement": NRMSE_AGREEMENT,
         },
-        "identifiability": FOUR_COEFFICIENTS_NOTE,
+        "identifiability": identifiability_note(problem.air_spring_model),
         "timing": timing,
         "iterations": result.nit,
         "stages": [{k: v for k, v in stage.items()} for stage in result.stages],

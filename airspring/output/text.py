@@ -19,6 +19,8 @@ from airspring.registry import DESIGN_PARAMETERS, RESPONSE_COEFFICIENTS, symbol,
 
 __all__ = [
     "FOUR_COEFFICIENTS_NOTE",
+    "POLYTROPIC_NOTE",
+    "identifiability_note",
     "summary_text",
     "multistart_text",
     "identifiability_text",
@@ -33,6 +35,17 @@ FOUR_COEFFICIENTS_NOTE = (
     "docs/model.md, section 2). Whether other members lie inside the box depends on the active bounds: "
     "--identifiability says, --equivalent finds them."
 )
+POLYTROPIC_NOTE = (
+    "Identified with the polytropic model: its response sees the design through five combinations "
+    "(h_b, V_r / A_e, p_i A_e, l_s A_e / A_s, K_tot (A_e / A_s)^beta), one more than GENSYS's four "
+    "coefficients, so one design direction is left free (docs/model.md, section 8; the bag height shows "
+    "only at large strokes). The GENSYS coefficients above are those of the design, for comparison."
+)
+
+
+def identifiability_note(model: str) -> str:
+    """What the response can see of the design, for the model that was identified."""
+    return POLYTROPIC_NOTE if model == "polytropic" else FOUR_COEFFICIENTS_NOTE
 
 
 
@@ -119,7 +132,7 @@ def summary_text(result: IdentificationResult, checks: Sequence[RoadValidation])
     lines.append("")
     lines.append("GENSYS coefficients: " + ", ".join(f"{n} = {_number(result.coefficients[n], unit(n))}" for n in RESPONSE_COEFFICIENTS))
     lines.append("  also: " + ", ".join(f"{n} = {_number(result.coefficients[n], unit(n))}" for n in ("k", "rho", "K_tot")))
-    lines.append(FOUR_COEFFICIENTS_NOTE)
+    lines.append(identifiability_note(problem.air_spring_model))
     if result.at_bounds:
         lines.append("At a bound of the box: " + ", ".join(f"{n} ({b})" for n, b in result.at_bounds.items()) + ".")
     static = result.diagnostics.get("static_load")
