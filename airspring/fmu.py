@@ -86,6 +86,10 @@ from typing import Any
 
 import casadi as ca
 
+from airspring.registry import CONSTANTS as REGISTRY_CONSTANTS
+from airspring.registry import DESIGN_PARAMETERS as REGISTRY_DESIGN_PARAMETERS
+from airspring.registry import PASSIVE_PARAMETERS as REGISTRY_PASSIVE_PARAMETERS
+
 __all__ = [
     "AIR_SPRING_CONSTANTS",
     "DEFAULT_DESIGN",
@@ -113,29 +117,11 @@ FMI_VERSION = "2.0"
 #: Default longest Runge-Kutta substep of ``fmi2DoStep`` (s), the FMI parameter ``max_step``.
 DEFAULT_MAX_STEP = 1e-4
 
-#: The six design parameters of the GENSYS air spring (model.md section 2), as FMI parameter names.
-DESIGN_PARAMETERS = (
-    "initial_pressure",
-    "bag_diameter",
-    "bag_height",
-    "reservoir_volume",
-    "pipe_length",
-    "pipe_diameter",
-)
-
-#: The ten air-spring constants, named as in ``models/air_spring_constants.toml``.
-AIR_SPRING_CONSTANTS = (
-    "polytropic_index",
-    "gas_constant",
-    "temperature",
-    "atmospheric_pressure",
-    "flow_exponent",
-    "friction_factor",
-    "contraction_loss",
-    "enlargement_loss",
-    "bend_count",
-    "bend_loss",
-)
+#: The six design parameters of the GENSYS air spring (model.md section 2), as FMI parameter
+#: names, and the ten air-spring constants, named as in ``models/air_spring_constants.toml``:
+#: the registry's.
+DESIGN_PARAMETERS = REGISTRY_DESIGN_PARAMETERS
+AIR_SPRING_CONSTANTS = REGISTRY_CONSTANTS
 
 #: Default design of :func:`air_spring_force_element_fmu`: vector A of ``models/vector_a.toml``
 #: (model.md section 6).
@@ -148,19 +134,8 @@ DEFAULT_DESIGN = {
     "pipe_diameter": 0.01,
 }
 
-#: The ten parameters of the passive quarter car (model.md section 1), in FMI order.
-PASSIVE_CAR_PARAMETERS = (
-    "sprung_mass",
-    "unsprung_mass",
-    "spring_stiffness",
-    "damping_coefficient",
-    "tyre_stiffness",
-    "tyre_damping_coefficient",
-    "spring_nonlinearity",
-    "damper_nonlinearity",
-    "tyre_spring_nonlinearity",
-    "tyre_damper_nonlinearity",
-)
+#: The ten parameters of the passive quarter car (model.md section 1), in FMI order: the registry's.
+PASSIVE_CAR_PARAMETERS = REGISTRY_PASSIVE_PARAMETERS
 
 #: The vehicle parameters of the air-spring quarter car (besides design and constants), in FMI order.
 GENSYS_CAR_VEHICLE_PARAMETERS = (
