@@ -212,15 +212,17 @@ def validate_result(
     for task, future in remote.items():
         runs[task] = _attempt(task[0], car(task), future.result)
 
-    def resimulated(name: str, air: Trajectory, target_time: np.ndarray, target: np.ndarray) -> dict[str, Any]:
-        """Both air-spring models at the design against the target: the identified one's
-        trajectory is the check's own, the other is simulated for this report."""
+    def resimulated(name: str, air: Trajectory, own: dict[str, float], target_time: np.ndarray,
+                    target: np.ndarray) -> dict[str, Any]:
+        """Both air-spring models at the design against the target: the identified one's are the
+        check's own metrics (``own``), the other model is simulated for this report."""
         entries: dict[str, Any] = {}
         for model, run in ((problem.air_spring_model, air), (other, runs[(name, "exact", other)])):
             if isinstance(run, IntegratorFailure):
                 entries[model] = {"nrmse": None, "max_error": None, "failure": str(run)}
                 continue
-            metrics = fit_metrics(target_time, target, np.interp(target_time, run.time, run["body_displacement"]))
+            metrics = own if run is air else fit_metrics(
+                target_time, target, np.interp(target_time, run.time, run["body_displacement"]))
             entry = {"nrmse": metrics["nrmse"], "max_error": metrics["max_error"]}
             if model == "polytropic":
                 entry["min_bag_volume_ratio"] = float(np.min(run["bag_volume_ratio"]))
@@ -273,7 +275,7 @@ def validate_result(
             target=target,
             air=air,
             failure=failures,
-            resimulated=resimulated(name, air, target_time, target),
+            resimulated=resimulated(name, air, metrics, target_time, target),
             ride=ride(reference, air),
             **metrics,
         )
