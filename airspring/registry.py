@@ -134,6 +134,12 @@ _ALL: tuple[Quantity, ...] = (
     _q("suspension_deflection", "m", "Suspension deflection z_s - z_u, extension positive", "d"),
     _q("tyre_force", "N", "Tyre force, dynamic part, positive when the tyre is stretched", "F_t"),
     _q("air_spring_force", "N", "Air-spring force C_z1 d + C_z2 (d - w), dynamic part", "F_a"),
+    # -- the ISO 2631-1 weighting as filter states (airspring.physics.comfort_filter)
+    _q("weighted_body_acceleration", "m/s^2", "Body acceleration weighted by ISO 2631-1 W_k (the filter's output)", "a_w"),
+    *(_q(f"comfort_filter_{section}_{i}", "m/s^2", f"State {i} of the comfort weighting's {section.replace('_', ' ')} "
+         "section (of the size of its input acceleration)") for section in ("high_pass", "upward_step", "transition",
+                                                                           "low_pass") for i in (1, 2)
+      if (section, i) != ("low_pass", 1)),
     # -- the polytropic two-volume air spring (model.md section 8)
     _q("pipe_air_displacement", "m", "Displacement of the surge pipe's air column from bag to reservoir "
        "(A_s x_p is the air volume, at the static density, moved out of the bag)", "x_p"),

@@ -3,7 +3,7 @@
 Each group is a frozen dataclass whose fields carry their default, unit, allowed
 range and a one-line description (do-mpc keeps its settings this way). The
 problem file's ``[mesh]``, ``[smoothing]``, ``[solver]``, ``[validation]``,
-``[multistart]`` and ``[limits]`` tables are validated against schema sections generated from
+``[multistart]``, ``[limits]`` and ``[objective]`` tables are validated against schema sections generated from
 these dataclasses (:func:`section`), so each default lives in exactly one
 place: here.
 
@@ -29,6 +29,8 @@ __all__ = [
     "ValidationSettings",
     "MultistartSettings",
     "LimitSettings",
+    "ObjectiveSettings",
+    "OBJECTIVE_TERMS",
     "SETTINGS_TABLES",
     "section",
     "from_table",
@@ -213,6 +215,44 @@ class LimitSettings:
     )
 
 
+@dataclass(frozen=True)
+class ObjectiveSettings:
+    """What the fit matches: the body displacement (the article's objective) and ride quantities, with weights."""
+
+    body_displacement: float = _setting(
+        1.0, "", "Weight of the body-displacement error, (1/T) int (z_passive - z_air)^2 dt (the article's objective).",
+        minimum=0.0, maximum=1e6,
+    )
+    weighted_acceleration: float = _setting(
+        0.0, "", "Weight of the error of the ISO 2631-1 W_k-weighted body acceleration (ride comfort), scaled by "
+        "the passive car's ratio of displacement to weighted-acceleration mean square, so weights compare.",
+        minimum=0.0, maximum=1e6,
+    )
+    suspension_travel: float = _setting(
+        0.0, "", "Weight of the suspension-travel error (z_s - z_u), scaled as weighted_acceleration.",
+        minimum=0.0, maximum=1e6,
+    )
+    tyre_load: float = _setting(
+        0.0, "", "Weight of the dynamic tyre-load error (its linear part k_t e + c_t e', e = z_u - z_r: the "
+        "same road, so the error is k_t dz_u + c_t dz_u'), scaled as weighted_acceleration.",
+        minimum=0.0, maximum=1e6,
+    )
+
+    @property
+    def weights(self) -> dict[str, float]:
+        """Every term's weight, by name (:data:`OBJECTIVE_TERMS`)."""
+        return {name: float(getattr(self, name)) for name in OBJECTIVE_TERMS}
+
+    @property
+    def ride_terms(self) -> tuple[str, ...]:
+        """The ride terms with a positive weight."""
+        return tuple(n for n in OBJECTIVE_TERMS[1:] if getattr(self, n) > 0)
+
+
+#: The objective's terms, the body displacement first.
+OBJECTIVE_TERMS: tuple[str, ...] = ("body_displacement", "weighted_acceleration", "suspension_travel", "tyre_load")
+
+
 #: Problem-file table -> settings class.
 SETTINGS_TABLES: dict[str, type] = {
     "mesh": MeshSettings,
@@ -221,6 +261,7 @@ SETTINGS_TABLES: dict[str, type] = {
     "validation": ValidationSettings,
     "multistart": MultistartSettings,
     "limits": LimitSettings,
+    "objective": ObjectiveSettings,
 }
 
 _KINDS = {"str": str, "int": int, "float": float, "tuple[float, ...]": list, "bool": bool}

@@ -526,5 +526,21 @@ def _identify_once(
             # upper bound, negative at a lower one, zero inside the box.
             "design_bound_multipliers": dict(zip(DESIGN_PARAMETERS,
                                                  np.array(solution["lam_x"]).ravel()[: transcription.n_theta].tolist())),
+            **_objective_terms(transcription, final, p),
         },
     )
+
+
+def _objective_terms(transcription: Transcription, x: np.ndarray, p: np.ndarray) -> dict[str, Any]:
+    """With ride terms in the objective: their weights and, per road, each term's RMS error
+    and its NRMSE (over the passive car's RMS of the same quantity)."""
+    if not transcription.ride_terms:
+        return {}
+    roads = {}
+    for data, errors in zip(transcription.roads, transcription.ride_term_mean_squares(x, p)):
+        roads[data.case.name] = {
+            term: {"rms_error": math.sqrt(max(value, 0.0)),
+                   "nrmse": math.sqrt(max(value, 0.0) / data.term_mean_squares[term])}
+            for term, value in errors.items()
+        }
+    return {"objective_terms": {"weights": dict(transcription.term_weights), "roads": roads}}

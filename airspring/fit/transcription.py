@@ -24,12 +24,13 @@ symbols, and both hand the same ``nlp`` to Ipopt.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from airspring.errors import ProblemError
 from airspring.fit.collocation import (
     CollocationTrajectory,
     Mesh,
@@ -42,12 +43,47 @@ from airspring.fit.collocation import (
     road_inputs,
 )
 from airspring.numerics import trapezoid_weights
+from airspring.physics.comfort_filter import output_combination, with_weighted_acceleration
 from airspring.physics.gensys import coefficient_expressions, static_load_residual
 from airspring.physics.model import Model
 from airspring.problem.problem import Problem, RoadCase
 from airspring.registry import DESIGN_PARAMETERS, RESPONSE_COEFFICIENTS, VEHICLE_PARAMETERS
 
-__all__ = ["Transcription", "problem_mesh", "road_mean_square", "RoadData"]
+__all__ = ["Transcription", "problem_mesh", "road_mean_square", "RoadData", "term_combinations"]
+
+
+def term_combinations(problem: Problem) -> dict[str, dict[str, float]]:
+    """Each objective term (:data:`airspring.settings.OBJECTIVE_TERMS`) as a linear
+    combination of the cars' states, ``{state: coefficient}``.
+
+    Both cars have these states under the same names, so the error of a term is
+    the combination of the two cars' state differences: quadratic in the states,
+    the objective keeps its constant Gauss-Newton Hessian. The tyre load is the
+    tyre force's linear part ``k_t e + c_t e'`` (``e = z_u - z_r``: the road is the
+    same, so it cancels from the error); its cubic and quadratic terms
+    (``zeta_t``, model.md section 1) are left out of the fit, not out of the
+    reported ride metrics. The weighted acceleration is ISO 2631-1's ``W_k``
+    without its 100 Hz band limit
+    (:func:`airspring.physics.comfort_filter.with_weighted_acceleration`).
+    """
+    values = problem.passive_parameters
+    return {
+        "body_displacement": {"body_displacement": 1.0},
+        "weighted_acceleration": output_combination(low_pass=False),
+        "suspension_travel": {"body_displacement": 1.0, "wheel_displacement": -1.0},
+        "tyre_load": {"wheel_displacement": float(values["tyre_stiffness"]),
+                      "wheel_velocity": float(values["tyre_damping_coefficient"])},
+    }
+
+
+def _combined_points(trajectory: CollocationTrajectory, combination: Mapping[str, float]) -> np.ndarray:
+    """A combination of states at every point, ``(d + 1, N)``."""
+    return sum(c * trajectory.values(name) for name, c in combination.items()).T
+
+
+def _gram_mean_square(points: np.ndarray, mesh: Mesh, horizon: float) -> float:
+    """``(1/T) int y^2 dt`` of a collocation polynomial given at every point ``(d + 1, N)``."""
+    return float(np.sum(mesh.length * np.sum(points * (mesh.scheme.gram @ points), axis=0)) / horizon)
 
 
 @dataclass(eq=False)
@@ -67,6 +103,10 @@ class RoadData:
     target_points: np.ndarray | None
     samples: tuple[Any, np.ndarray, np.ndarray] | None
     target_mean_square: float
+    #: each ride term of the objective: the passive car's values at every point ``(d + 1, N)``
+    term_points: dict[str, np.ndarray] = field(default_factory=dict)
+    #: each ride term: the passive car's mean square of it
+    term_mean_squares: dict[str, float] = field(default_factory=dict)
 
     @property
     def start_height(self) -> float:
@@ -114,9 +154,11 @@ def _prepare_road(case: RoadCase, problem: Problem, intervals_per_second: float,
             passive_model.initial_state(float(case.road.displacement(0.0))),
         )
         points = passive.values("body_displacement").T  # (d + 1, N)
-        gram = mesh.scheme.gram
-        mean_square = float(np.sum(mesh.length * np.sum(points * (gram @ points), axis=0)) / problem.horizon)
-        return RoadData(case, mesh, inputs, passive, points, None, mean_square)
+        mean_square = _gram_mean_square(points, mesh, problem.horizon)
+        combinations = term_combinations(problem)
+        term_points = {t: _combined_points(passive, combinations[t]) for t in problem.objective.ride_terms}
+        term_mean_squares = {t: _gram_mean_square(v, mesh, problem.horizon) for t, v in term_points.items()}
+        return RoadData(case, mesh, inputs, passive, points, None, mean_square, term_points, term_mean_squares)
     target = case.target
     inside = (target.time >= mesh.horizon[0]) & (target.time <= mesh.horizon[1])
     times, values = target.time[inside], target.body_displacement[inside]
@@ -163,12 +205,22 @@ class Transcription:
 
     def __init__(self, problem: Problem, *, intervals_per_second: float, passive_model: Model, air_model: Model) -> None:
         self.problem = problem
+        self.ride_terms = problem.objective.ride_terms
+        if "weighted_acceleration" in self.ride_terms:
+            passive_model = with_weighted_acceleration(passive_model, low_pass=False)
+            air_model = with_weighted_acceleration(air_model, low_pass=False)
         self.passive_model, self.air_model = passive_model, air_model
         self.intervals_per_second = intervals_per_second
         n_x = air_model.n_states
         self.roads = [_prepare_road(c, problem, intervals_per_second, passive_model) for c in problem.roads]
         weights = [case.weight for case in problem.roads]
-        self.reference = float(sum(w * d.target_mean_square for w, d in zip(weights, self.roads)))
+        term_weights = problem.objective.weights
+        self.term_weights = term_weights
+        # the objective of a zero response: every term is scaled to the body displacement's mean square
+        self.reference = float(sum(w * d.target_mean_square for w, d in zip(weights, self.roads))
+                               * sum(term_weights.values()))
+        combinations = term_combinations(problem)
+        term_rows = {t: {air_model.state_index(n): c for n, c in combinations[t].items()} for t in self.ride_terms}
         scheme = self.roads[0].mesh.scheme
         self.degree = degree = scheme.degree
         self.n_theta = len(DESIGN_PARAMETERS)
@@ -190,7 +242,7 @@ class Transcription:
         # in time quadratic in the number of intervals (3.5 s at 800 intervals,
         # 0.3 s at 200); carried this way every block stays local and building is
         # linear in the mesh.
-        variables, constraints, mean_squares, targets = [theta], [], [], []
+        variables, constraints, mean_squares, targets, term_targets, term_mean_squares = [theta], [], [], [], [], []
         lower, upper = [ca.DM.zeros(self.n_theta)], [ca.DM.ones(self.n_theta)]
         self.blocks = []
         offset = self.n_theta
@@ -215,6 +267,15 @@ class Transcription:
                 target = ca.MX.sym(f"{label}_target", degree + 1, n)
                 targets.append(target)
             mean_squares.append(road_mean_square(z_points, data, problem.horizon, target))
+            road_terms = []
+            for term in self.ride_terms:
+                term_target = ca.MX.sym(f"{label}_{term}_target", degree + 1, n)
+                term_targets.append(term_target)
+                rows = term_rows[term]
+                values = sum(c * scale[i] * ca.vertcat(start[i, :], ca.reshape(points[i, :], degree, n))
+                             for i, c in rows.items())
+                road_terms.append(road_mean_square(values, data, problem.horizon, term_target))
+            term_mean_squares.append(road_terms)
             self.blocks.append((offset, n))
             offset += n_x * n * (degree + 1) + carried.numel()
             # the first state of every road is fixed at rest on the road, the rest free
@@ -228,9 +289,21 @@ class Transcription:
             sprung_mass = vehicle[VEHICLE_PARAMETERS.index("sprung_mass")]
             constraints.append(static_load_residual(design, problem.constants, sprung_mass))
         x, g = ca.vertcat(*variables), ca.vertcat(*constraints)
-        fixed_parameters = ca.vertcat(vehicle, scale, coefficient_scale, *[ca.vec(t) for t in targets])
+        fixed_parameters = ca.vertcat(vehicle, scale, coefficient_scale, *[ca.vec(t) for t in targets],
+                                      *[ca.vec(t) for t in term_targets])
         parameters = ca.vertcat(eps, fixed_parameters)
-        objective = sum(w * term for w, term in zip(weights, mean_squares))
+        if self.ride_terms:
+            # each ride term in the units of the body displacement's mean square on its road
+            objective = sum(
+                w * (term_weights["body_displacement"] * displacement
+                     + sum(term_weights[t] * data.target_mean_square / data.term_mean_squares[t] * value
+                           for t, value in zip(self.ride_terms, terms)))
+                for w, displacement, terms, data in zip(weights, mean_squares, term_mean_squares, self.roads))
+            self.term_mean_squares = ca.Function(
+                "term_mean_squares", [x, parameters],
+                [ca.vertcat(*[ca.vertcat(*terms) for terms in term_mean_squares])])
+        else:
+            objective = sum(w * term for w, term in zip(weights, mean_squares))
         self.nlp = {"x": x, "p": parameters, "f": objective, "g": g}
         self.n_x_nlp, self.n_g = int(x.numel()), int(g.numel())
         self.bounds = ca.Function("bounds", [scale], [ca.vertcat(*lower), ca.vertcat(*upper)])
@@ -323,6 +396,11 @@ class Transcription:
                     targets.append(self._body_points(self.passive_model, p0, pc))
                 else:
                     targets.append(ca.vec(ca.DM(data.target_points)))
+        if self.ride_terms:
+            if symbolic:
+                raise ProblemError(f"[objective] in {self.problem.source}: the identification with ride terms "
+                                   f"({', '.join(self.ride_terms)}) cannot be exported yet; set their weights to 0")
+            targets += [ca.vec(ca.DM(data.term_points[t])) for data in self.roads for t in self.ride_terms]
         n_x, degree = self.air_model.n_states, self.degree
         # state scaling: the largest magnitude of each state over the starting trajectories, at least 1e-3
         largest = ca.horzcat(*[ca.horzcat(ca.fabs(x0), ca.reshape(ca.fabs(xc), n_x, -1)) for x0, xc in marches])
@@ -399,6 +477,13 @@ class Transcription:
             states[:, :, 1:] = point_values.transpose(2, 0, 1) * scale[:, None, None]
             result.append(CollocationTrajectory(data.mesh, states, self.air_model.states))
         return result
+
+    def ride_term_mean_squares(self, x: np.ndarray, p: np.ndarray) -> list[dict[str, float]]:
+        """Per road, ``(1/T) int (passive - air)^2 dt`` of every ride term of the objective."""
+        if not self.ride_terms:
+            return [{} for _ in self.roads]
+        values = np.array(self.term_mean_squares(x, p)).ravel().reshape(len(self.roads), len(self.ride_terms))
+        return [dict(zip(self.ride_terms, map(float, row))) for row in values]
 
     def road_mean_squares(self, x: np.ndarray, p: np.ndarray) -> list[float]:
         """``(1/T) int (target - z_air)^2 dt`` per road."""

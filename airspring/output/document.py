@@ -86,6 +86,7 @@ def result_document(
         "coefficients": {n: result.coefficients[n] for n in COEFFICIENTS},
         "coefficient_units": {n: unit(n) for n in COEFFICIENTS},
         "objective": result.objective,
+        "objective_weights": dict(problem.objective.weights),
         "roads": roads,
         "checks": [
             {"name": c.name, "rms_error": c.rms_error, "nrmse": c.nrmse, "max_error": c.max_error,

@@ -114,6 +114,25 @@ def _physics_lines(result: IdentificationResult, checks: Sequence[RoadValidation
     return lines
 
 
+_TERM_LABELS = {"body_displacement": "displacement", "weighted_acceleration": "W_k accel.",
+                "suspension_travel": "travel", "tyre_load": "tyre load"}
+
+
+def _objective_term_lines(result: IdentificationResult) -> list[str]:
+    """With ride terms in the objective: their weights and each road's NRMSE of every term."""
+    terms = result.diagnostics.get("objective_terms")
+    if not terms:
+        return []
+    weights = terms["weights"]
+    names = [t for t in weights if t != "body_displacement" and weights[t] > 0]
+    lines = ["", "Objective: " + ", ".join(f"{_TERM_LABELS[t]} x {w:g}" for t, w in weights.items() if w > 0)
+             + " (ride terms scaled to the displacement's mean square on each road)",
+             f"{'road':10s} " + " ".join(f"{_TERM_LABELS[t] + ' NRMSE':>18s}" for t in names)]
+    for road, values in terms["roads"].items():
+        lines.append(f"{road:10s} " + " ".join(f"{values[t]['nrmse']:18.4f}" for t in names))
+    return lines
+
+
 def summary_text(result: IdentificationResult, checks: Sequence[RoadValidation]) -> str:
     """The table the command line prints after the solve."""
     problem = result.problem
@@ -163,6 +182,7 @@ def summary_text(result: IdentificationResult, checks: Sequence[RoadValidation])
             integrator = (f"{c.rms_error * 1e3:8.3f}mm {c.nrmse:8.4f} {c.max_error * 1e3:8.3f}mm"
                           if c.failure is None else "INTEGRATOR FAILED (see below)")
             lines.append(f"{c.name:10s} {'(check road, not fitted)':>30s} | {integrator}")
+    lines += _objective_term_lines(result)
     lines.append("")
     lines += _physics_lines(result, checks)
     for c in checks:

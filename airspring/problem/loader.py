@@ -43,6 +43,7 @@ from airspring.settings import (
     LimitSettings,
     MeshSettings,
     MultistartSettings,
+    ObjectiveSettings,
     SmoothingSettings,
     SolverSettings,
     ValidationSettings,
@@ -150,6 +151,7 @@ SOLVER_SECTION = section(SolverSettings)
 VALIDATION_SECTION = section(ValidationSettings)
 MULTISTART_SECTION = section(MultistartSettings)
 LIMITS_SECTION = section(LimitSettings)
+OBJECTIVE_SECTION = section(ObjectiveSettings)
 
 PROBLEM_SECTION = Section(
     "problem",
@@ -168,6 +170,7 @@ PROBLEM_SECTION = Section(
         VALIDATION_SECTION,
         MULTISTART_SECTION,
         LIMITS_SECTION,
+        OBJECTIVE_SECTION,
     ),
 )
 
@@ -530,6 +533,7 @@ def load_problem(path: str | Path | None = None) -> Problem:
         static_load=design["static_load"],
         multistart=from_table(MultistartSettings, values["multistart"]),
         limits=from_table(LimitSettings, values["limits"]),
+        objective=from_table(ObjectiveSettings, values["objective"]),
         air_spring_model=values["air_spring"]["model"],
     )
     check_size(problem)

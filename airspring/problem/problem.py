@@ -22,6 +22,7 @@ from airspring.settings import (
     LimitSettings,
     MeshSettings,
     MultistartSettings,
+    ObjectiveSettings,
     SmoothingSettings,
     SolverSettings,
     ValidationSettings,
@@ -232,6 +233,10 @@ class Problem:
         and how many of the best distinct optima are refined.
     limits : LimitSettings
         The largest problem accepted when loaded (:mod:`airspring.problem.size`).
+    objective : ObjectiveSettings
+        The weights of the objective's terms: the body displacement (the
+        article's objective, weight 1 by default) and the ride quantities
+        (W_k-weighted body acceleration, suspension travel, dynamic tyre load).
     air_spring_model : {"gensys", "polytropic"}
         The air spring the design is identified for: GENSYS (model.md section 2,
         the article's) or the polytropic two-volume spring (section 8).
@@ -255,6 +260,7 @@ class Problem:
     static_load: bool = False
     multistart: MultistartSettings = field(default_factory=MultistartSettings)
     limits: LimitSettings = field(default_factory=LimitSettings)
+    objective: ObjectiveSettings = field(default_factory=ObjectiveSettings)
     air_spring_model: str = "gensys"
 
     def __post_init__(self) -> None:
@@ -265,6 +271,15 @@ class Problem:
             object.__setattr__(self, name, coerce(cls, getattr(self, name), source=self.source, error=ProblemError))
         if not self.roads:
             raise ProblemError(f"[[roads]] in {self.source}: at least one road is needed")
+        weights = self.objective.weights
+        if not any(w > 0 for w in weights.values()):
+            raise ProblemError(f"[objective] in {self.source}: at least one weight must be > 0; got "
+                               + ", ".join(f"{k} = {v:g}" for k, v in weights.items()))
+        measured = [c.name for c in self.roads if c.target is not None]
+        if measured and self.objective.ride_terms:
+            raise ProblemError(
+                f"[objective] in {self.source}: {', '.join(self.objective.ride_terms)} need the passive car's "
+                f"response, but road(s) {', '.join(measured)} fit a measured body displacement; set their weights to 0")
         check_road_names(
             [(f"roads[{i}].name", case.name) for i, case in enumerate(self.roads)]
             + [(f"checks[{i}].name", getattr(road, "name", None)) for i, road in enumerate(self.checks)],

@@ -87,6 +87,13 @@ _DESIGN = len(DESIGN_PARAMETERS)
 _CARRIED = {"gensys": len(RESPONSE_COEFFICIENTS), "polytropic": len(DESIGN_PARAMETERS)}
 _POINT_COUPLING = {"gensys": 19, "polytropic": 28}
 _FIRST_TIE = {"gensys": 24, "polytropic": 12}
+#: With the weighted acceleration in the objective both cars carry the W_k filter
+#: (airspring.physics.comfort_filter, without its low pass): six more states, and
+#: per collocation point the filter rows' coupling to the car (its body
+#: acceleration) and to one another (counted on the NLPs as built); the Hessian's
+#: count, rough as without the filter, is taken four times larger.
+_FILTER_STATES = 6
+_FILTER_COUPLING = {"gensys": 27, "polytropic": 36}
 #: Jacobian nonzeros of the static-load constraint: it holds the initial pressure and the bag diameter.
 _STATIC_LOAD = 2
 #: Jumps beyond which a road's pieces are not listed but taken as equal.
@@ -208,9 +215,12 @@ def estimate_size(problem: Any, *, intervals_per_second: float | None = None) ->
     degree = int(mesh.degree)
     model = problem.air_spring_model
     carried, coupling = _CARRIED[model], _POINT_COUPLING[model]
-    per_interval = _STATES * (degree + 1) + carried
-    nonzeros_per_interval = _STATES * degree * (degree + 1) + coupling * degree + _STATES * (degree + 2) + 2 * carried
-    nonzeros_at_the_ends = _FIRST_TIE[model] - _STATES * (degree + 2) - 2 * carried
+    filtered = "weighted_acceleration" in problem.objective.ride_terms
+    states = _STATES + (_FILTER_STATES if filtered else 0)
+    coupling += _FILTER_COUPLING[model] if filtered else 0
+    per_interval = states * (degree + 1) + carried
+    nonzeros_per_interval = states * degree * (degree + 1) + coupling * degree + states * (degree + 2) + 2 * carried
+    nonzeros_at_the_ends = _FIRST_TIE[model] - states * (degree + 2) - 2 * carried
     roads: list[RoadSize] = []
     for case in problem.roads:
         jumps, intervals = _mesh_count(case.road, horizon, rate, mesh.smooth_intervals_per_second, mesh.grading)
@@ -221,7 +231,7 @@ def estimate_size(problem: Any, *, intervals_per_second: float | None = None) ->
                 jumps=jumps,
                 intervals=intervals,
                 variables=intervals * per_interval,
-                constraints=intervals * per_interval - _STATES,
+                constraints=intervals * per_interval - states,
                 jacobian_nonzeros=intervals * nonzeros_per_interval + nonzeros_at_the_ends,
             )
         )
@@ -232,7 +242,7 @@ def estimate_size(problem: Any, *, intervals_per_second: float | None = None) ->
     variables = _DESIGN + sum(r.variables for r in fitted)
     constraints = sum(r.constraints for r in fitted) + static
     nonzeros = sum(r.jacobian_nonzeros for r in fitted) + static * _STATIC_LOAD
-    hessian = sum(r.intervals for r in fitted) * (degree + 1) ** 2 + _DESIGN
+    hessian = sum(r.intervals for r in fitted) * (degree + 1) ** 2 * (4 if filtered else 1) + _DESIGN
     samples = int(round(horizon / problem.validation.sample_step)) + 1
     model_targets = sum(1 for case in problem.roads if case.target is None)
     simulations = model_targets + 2 * len(problem.roads) + 2 * len(problem.checks)
