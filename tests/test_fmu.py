@@ -2,9 +2,21 @@
 
 Every number is checked against something the FMU code does not compute:
 
+* the package's own CVODES simulation (:func:`airspring.analysis.simulation.simulate`,
+  reltol 1e-10, abstol 1e-12) of the same car on a smooth sine road, for each
+  quarter-car FMU; and, for each force-element FMU, the air-spring force and
+  internal state of the package's car simulation, with the FMU driven by that
+  simulation's deflection. The FMUs' equations are the package's by construction
+  (airspring.fmu.equations), so these check the FMU: code generation, wrapper,
+  integration, variable layout. The FMU is driven with exact inputs: in
+  Co-Simulation through FMPy's FMU2Slave with the inputs and their derivatives
+  set at each communication point (fmi2SetRealInputDerivatives), in Model
+  Exchange through FMPy's FMU2Model with SciPy's DOP853 setting the inputs at
+  every right-hand-side evaluation;
 * a CasADi CVODES integration (tolerances 1e-12) of the equations written out
-  again below, from docs/model.md, sampled at the same times and driven by the
-  same input samples the importer gives the FMU;
+  again below, from docs/model.md (not imported from airspring), sampled at the
+  same times and driven by the same input samples FMPy's simulate_fmu gives the
+  FMU: an independent check of the physics;
 * the closed-form dynamic stiffness of the linear branch (beta = 1), model.md
   section 6, and the reference values printed there.
 
@@ -21,10 +33,13 @@ the Co-Simulation FMU through FMPy's FMU2Slave with fmi2SetRealInputDerivatives.
 
 from __future__ import annotations
 
+import ctypes
+import json
 import math
 import os
 import shutil
 import subprocess
+import sys
 import tomllib
 import zipfile
 from pathlib import Path
@@ -37,9 +52,12 @@ fmpy = pytest.importorskip("fmpy")
 ca = pytest.importorskip("casadi")
 
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi2 import FMU2Model, FMU2Slave
 from fmpy.validation import validate_fmu
+from scipy.integrate import solve_ivp
+from scipy.interpolate import CubicHermiteSpline
 
+from airspring.analysis.simulation import simulate as package_simulate
 from airspring.fmu import (
     AIR_SPRING_CONSTANTS,
     DESIGN_PARAMETERS,
@@ -50,6 +68,11 @@ from airspring.fmu import (
     quarter_car_fmu,
     write_fmu,
 )
+from airspring.physics.gensys import build_air_quarter_car
+from airspring.physics.polytropic import build_polytropic_quarter_car
+from airspring.physics.quarter_car import build_passive_quarter_car
+from airspring.registry import VEHICLE_PARAMETERS
+from airspring.roads import Sine
 
 ROOT = Path(__file__).resolve().parents[1]
 CONSTANTS = tomllib.loads((ROOT / "models" / "air_spring_constants.toml").read_text())
@@ -76,6 +99,8 @@ GENSYS_CAR = {
 }
 
 STEP = 1e-3  # communication / output interval of the FMPy runs (s)
+ELEMENT_INPUTS = ("deflection", "deflection_rate")
+CAR_INPUTS = ("road_displacement", "road_rate")
 RELATIVE_TOLERANCE = 1e-8  # FMPy's CVode in Model Exchange (absolute: 1e-8 x nominal 1)
 
 
@@ -214,39 +239,100 @@ def simulate(path, interface, signal, outputs, times, start_values=None):
     return np.column_stack([result[name] for name in outputs])
 
 
-def co_simulate_with_input_derivatives(path, *, step, stop_time, deflection, deflection_rate, start_values):
-    """Co-Simulation through FMPy's FMU2Slave, setting the input and its first derivative at
-    each communication point (fmi2SetRealInputDerivatives), as tools with input extrapolation do."""
+def _instance(path, kind, name, start_values):
+    """An instantiated, initialised FMU2Slave or FMU2Model, its value references and its folder."""
     description = fmpy.read_model_description(str(path))
-    vr = {v.name: v.valueReference for v in description.modelVariables}
     directory = fmpy.extract(str(path))
-    slave = FMU2Slave(guid=description.guid, unzipDirectory=directory,
-                      modelIdentifier=description.coSimulation.modelIdentifier, instanceName="closed_form")
+    interface = description.coSimulation if kind is FMU2Slave else description.modelExchange
+    fmu = kind(guid=description.guid, unzipDirectory=directory, modelIdentifier=interface.modelIdentifier,
+               instanceName=name)
+    vr = {v.name: v.valueReference for v in description.modelVariables}
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    if start_values:
+        fmu.setReal([vr[k] for k in start_values], list(start_values.values()))
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    return fmu, vr, directory, description.numberOfContinuousStates
+
+
+def co_simulate(path, times, inputs, outputs, start_values=None):
+    """Co-Simulation through FMPy's FMU2Slave with exact inputs at each communication point t_k and
+    their first derivatives (fmi2SetRealInputDerivatives), as tools with input extrapolation do;
+    the outputs are read at t_k with the exact inputs there. ``inputs(t) -> (values, derivatives)``,
+    two mappings by input name."""
+    slave, vr, directory, _ = _instance(path, FMU2Slave, "co_simulation", start_values)
     try:
-        slave.instantiate()
-        slave.setupExperiment(startTime=0.0, stopTime=stop_time)
-        slave.setReal([vr[k] for k in start_values], list(start_values.values()))
-        slave.enterInitializationMode()
-        slave.exitInitializationMode()
-        n = round(stop_time / step)
-        times = np.arange(n + 1) * step
-        force = np.empty(n + 1)
-        inputs = [vr["deflection"], vr["deflection_rate"]]
-        slave.setReal(inputs, [deflection(0.0), deflection_rate(0.0)])
-        force[0] = slave.getReal([vr["force"]])[0]
-        for k in range(n):
-            t = times[k]
-            slave.setReal(inputs, [deflection(t), deflection_rate(t)])
-            slave.setRealInputDerivatives([vr["deflection"]], [1], [deflection_rate(t)])
-            slave.doStep(currentCommunicationPoint=t, communicationStepSize=step)
-            # the output at t_k+1 with the exact input there, as at the next communication point
-            slave.setReal(inputs, [deflection(times[k + 1]), deflection_rate(times[k + 1])])
-            force[k + 1] = slave.getReal([vr["force"]])[0]
+        values = np.empty((len(times), len(outputs)))
+        for k, t in enumerate(times):
+            u, rates = inputs(float(t))
+            slave.setReal([vr[n] for n in u], list(u.values()))
+            values[k] = slave.getReal([vr[n] for n in outputs])
+            if k + 1 < len(times):
+                slave.setRealInputDerivatives([vr[n] for n in rates], [1] * len(rates), list(rates.values()))
+                slave.doStep(currentCommunicationPoint=float(t), communicationStepSize=float(times[k + 1] - t))
         slave.terminate()
     finally:
         slave.freeInstance()
         shutil.rmtree(directory, ignore_errors=True)
-    return times, force
+    return values
+
+
+#: SciPy's DOP853 on the Model Exchange FMU (tolerances far below the ones the tests hold).
+ME_TOLERANCES = {"rtol": 1e-11, "atol": 1e-13}
+
+
+def model_exchange(path, times, inputs, outputs, start_values=None):
+    """Model Exchange through FMPy's FMU2Model, integrated by SciPy's DOP853 with the exact inputs
+    set at every evaluation of the derivatives (fmi2SetTime, fmi2SetReal, fmi2SetContinuousStates,
+    fmi2GetDerivatives); the outputs are read at ``times`` from the dense solution."""
+    model, vr, directory, nx = _instance(path, FMU2Model, "model_exchange", start_values)
+    state, derivative = np.zeros(nx), np.zeros(nx)
+    pointer = ctypes.POINTER(ctypes.c_double)
+    try:
+        model.newDiscreteStates()
+        model.enterContinuousTimeMode()
+        model.getContinuousStates(state.ctypes.data_as(pointer), nx)
+        start = state.copy()
+
+        def apply(t, x):
+            model.setTime(t)
+            u, _ = inputs(t)
+            model.setReal([vr[n] for n in u], list(u.values()))
+            state[:] = x
+            model.setContinuousStates(state.ctypes.data_as(pointer), nx)
+
+        def rhs(t, x):
+            apply(t, x)
+            model.getDerivatives(derivative.ctypes.data_as(pointer), nx)
+            return derivative.copy()
+
+        solution = solve_ivp(rhs, (float(times[0]), float(times[-1])), start, method="DOP853", t_eval=times,
+                             **ME_TOLERANCES)
+        assert solution.success, solution.message
+        values = np.empty((len(times), len(outputs)))
+        for k, t in enumerate(times):
+            apply(float(t), solution.y[:, k])
+            values[k] = model.getReal([vr[n] for n in outputs])
+        model.terminate()
+    finally:
+        model.freeInstance()
+        shutil.rmtree(directory, ignore_errors=True)
+    return values
+
+
+DRIVERS = {"ModelExchange": model_exchange, "CoSimulation": co_simulate}
+
+
+def exact_sine(names, amplitude, frequency):
+    """``t -> (values, derivatives)`` of ``amplitude sin(omega t)`` (``names[0]``) and its rate (``names[1]``)."""
+    omega = 2 * math.pi * frequency
+
+    def inputs(t):
+        sine, cosine = amplitude * math.sin(omega * t), amplitude * math.cos(omega * t)
+        return {names[0]: sine, names[1]: omega * cosine}, {names[0]: omega * cosine, names[1]: -omega**2 * sine}
+
+    return inputs
 
 
 def fit_sine(times, values, frequency):
@@ -284,13 +370,40 @@ def gensys_fmu(tmp_path_factory):
     return quarter_car_fmu(tmp_path_factory.mktemp("fmu") / "gensys.fmu", car="gensys", parameters=GENSYS_CAR)
 
 
+@pytest.fixture(scope="module")
+def polytropic_fmu(tmp_path_factory):
+    if not _compiler_available():
+        pytest.skip("no C compiler")
+    return quarter_car_fmu(tmp_path_factory.mktemp("fmu") / "polytropic.fmu", car="polytropic",
+                           parameters=GENSYS_CAR)
+
+
+@pytest.fixture(scope="module")
+def polytropic_force_fmu(tmp_path_factory):
+    if not _compiler_available():
+        pytest.skip("no C compiler")
+    return air_spring_force_element_fmu(tmp_path_factory.mktemp("fmu") / "polytropic_spring.fmu",
+                                        constants=CONSTANTS, design=VECTOR_A, model="polytropic")
+
+
+@pytest.fixture(scope="module")
+def linear_force_fmu(tmp_path_factory):
+    """The GENSYS force element built with beta = 1 (flow_exponent is built into the C) and the
+    friction factor that gives b_z = 2000 N s/m at vector A."""
+    if not _compiler_available():
+        pytest.skip("no C compiler")
+    return air_spring_force_element_fmu(tmp_path_factory.mktemp("fmu") / "linear.fmu",
+                                        constants=_linear_constants(VECTOR_A, damping=2000.0), design=VECTOR_A)
+
+
 # --------------------------------------------------------------------------------------------
 # The archives
 # --------------------------------------------------------------------------------------------
 
 
 @needs_compiler
-@pytest.mark.parametrize("which", ["force_fmu", "passive_fmu", "gensys_fmu"])
+@pytest.mark.parametrize("which", ["force_fmu", "polytropic_force_fmu", "passive_fmu", "gensys_fmu",
+                                   "polytropic_fmu"])
 def test_archive_passes_fmpy_validation_and_has_binary_and_sources(which, request):
     path = request.getfixturevalue(which)
     assert validate_fmu(str(path)) == []
@@ -305,31 +418,60 @@ def test_archive_passes_fmpy_validation_and_has_binary_and_sources(which, reques
             "sources/fmi2_abi.h", "sources/model_config.h", f"sources/{identifier}_model.c"} <= names
 
 
+# the six design parameters of issue 14 ("Names the checks rely on"), with their SI units
+DESIGN_UNITS = {"initial_pressure": "Pa", "bag_diameter": "m", "bag_height": "m", "reservoir_volume": "m3",
+                "pipe_length": "m", "pipe_diameter": "m"}
+
+
 @needs_compiler
-def test_force_element_variables(force_fmu):
-    variables = {v.name: v for v in fmpy.read_model_description(str(force_fmu)).modelVariables}
+@pytest.mark.parametrize("which, states, extra_outputs", [
+    ("force_fmu", ("internal_displacement", "internal_velocity"), set()),
+    ("polytropic_force_fmu", ("pipe_air_displacement", "pipe_air_velocity"),
+     {"bag_pressure", "reservoir_pressure", "bag_volume_ratio", "bag_mass_ratio", "reservoir_mass_ratio"}),
+])
+def test_force_element_variables(which, states, extra_outputs, request):
+    variables = {v.name: v for v in fmpy.read_model_description(str(request.getfixturevalue(which))).modelVariables}
     parameters = {n for n, v in variables.items() if v.causality == "parameter"}
+    assert tuple(DESIGN_UNITS) == DESIGN_PARAMETERS
     assert parameters == {*DESIGN_PARAMETERS, *CONSTANTS, "max_step"}
     assert set(CONSTANTS) == set(AIR_SPRING_CONSTANTS)
-    for name, value in {**VECTOR_A, **CONSTANTS}.items():
+    for name, unit in DESIGN_UNITS.items():
+        assert variables[name].unit == unit
+    for name, value in {**VECTOR_A, **CONSTANTS}.items():  # defaults: the design, and the file's constants
         assert float(variables[name].start) == pytest.approx(value, rel=1e-15)
         assert variables[name].variability == "fixed"
-    assert variables["initial_pressure"].unit == "Pa"
-    assert variables["reservoir_volume"].unit == "m3"
     assert {n for n, v in variables.items() if v.causality == "input"} == {"deflection", "deflection_rate"}
-    assert {n for n, v in variables.items() if v.causality == "output"} == {"force"}
+    assert variables["deflection"].unit == "m"
+    assert {n for n, v in variables.items() if v.causality == "output"} == {"force", *extra_outputs}
     assert variables["force"].unit == "N"
-    assert variables["der(internal_velocity)"].derivative is variables["internal_velocity"]
+    assert {n for n, v in variables.items() if v.causality == "local" and not n.startswith("der(")} == set(states)
+    assert variables[f"der({states[1]})"].derivative is variables[states[1]]
 
 
 @needs_compiler
-def test_quarter_car_variables(passive_fmu, gensys_fmu):
-    for path, parameters in ((passive_fmu, PASSIVE), (gensys_fmu, GENSYS_CAR)):
+def test_constants_built_into_the_c_are_declared_with_min_equal_max(force_fmu, polytropic_force_fmu):
+    """GENSYS takes beta as a number and does not use p_atm; the polytropic builder takes numbers only."""
+    for path, fixed in ((force_fmu, {"flow_exponent", "atmospheric_pressure"}), (polytropic_force_fmu, set(CONSTANTS))):
+        variables = {v.name: v for v in fmpy.read_model_description(str(path)).modelVariables}
+        pinned = {n for n in CONSTANTS if variables[n].min is not None and variables[n].min == variables[n].max}
+        assert pinned == fixed
+        for name in fixed:
+            assert float(variables[name].min) == CONSTANTS[name]
+
+
+@needs_compiler
+def test_quarter_car_variables(passive_fmu, gensys_fmu, polytropic_fmu):
+    """The states, inputs and outputs are the package models' (an output that is a state is that state)."""
+    cars = ((passive_fmu, PASSIVE, build_passive_quarter_car()),
+            (gensys_fmu, GENSYS_CAR, build_air_quarter_car(CONSTANTS)),
+            (polytropic_fmu, GENSYS_CAR, build_polytropic_quarter_car(CONSTANTS)))
+    for path, parameters, model in cars:
         variables = {v.name: v for v in fmpy.read_model_description(str(path)).modelVariables}
         assert {n for n, v in variables.items() if v.causality == "parameter"} == {*parameters, "max_step"}
-        assert {n for n, v in variables.items() if v.causality == "input"} == {"road_displacement", "road_rate"}
-        assert {n for n, v in variables.items() if v.causality == "output"} == {
-            "body_displacement", "body_acceleration", "suspension_deflection", "tyre_force"}
+        assert {n for n, v in variables.items() if v.causality == "input"} == set(CAR_INPUTS) == set(model.inputs)
+        assert {n for n, v in variables.items() if v.causality == "output"} == set(model.outputs)
+        assert {n for n, v in variables.items() if v.variability == "continuous" and v.causality != "input"
+                and not n.startswith("der(")} == {*model.states, *model.outputs}
 
 
 def test_gensys_coefficients_match_model_md_vector_a():
@@ -395,12 +537,9 @@ def _steady_state_stiffness(force_fmu, start_values, frequency=1.0, amplitude=0.
     # second one. Within each 5e-4 s step the FMU extrapolates the input linearly from its exact
     # value and derivative; that departs from the sine by ~(omega h)^2 / 6 = 2e-6 of the amplitude
     # on average over a step, which the internal state integrates.
-    omega = 2 * math.pi * frequency
-    times, force = co_simulate_with_input_derivatives(
-        force_fmu, step=5e-4, stop_time=2.0, start_values=start_values,
-        deflection=lambda t: amplitude * math.sin(omega * t),
-        deflection_rate=lambda t: amplitude * omega * math.cos(omega * t),
-    )
+    times = np.arange(4001) * 5e-4
+    force = co_simulate(force_fmu, times, exact_sine(ELEMENT_INPUTS, amplitude, frequency), ["force"],
+                        start_values)[:, 0]
     window = times >= 1.0 - 1e-12
     window[-1] = False  # exactly one period: [1, 2)
     return fit_sine(times[window], force[window], frequency) / amplitude
@@ -413,7 +552,7 @@ STIFFNESS_TOLERANCE = 2e-5
 
 
 @needs_compiler
-def test_linear_branch_matches_closed_form_dynamic_stiffness(force_fmu):
+def test_linear_branch_matches_closed_form_dynamic_stiffness(linear_force_fmu):
     constants = _linear_constants(VECTOR_A, damping=2000.0)
     c = coefficients(VECTOR_A, constants)
     assert c["b_z"] == pytest.approx(2000.0, rel=1e-12)
@@ -422,8 +561,7 @@ def test_linear_branch_matches_closed_form_dynamic_stiffness(force_fmu):
     assert closed_form.real == pytest.approx(10969.1, rel=1e-5)
     assert closed_form.imag == pytest.approx(12484.5, rel=1e-5)
 
-    measured = _steady_state_stiffness(force_fmu, {"flow_exponent": 1.0,
-                                                   "friction_factor": constants["friction_factor"]})
+    measured = _steady_state_stiffness(linear_force_fmu, {})
     amplitude_error = abs(measured) / abs(closed_form) - 1
     phase_error = np.angle(measured) - np.angle(closed_form)
     print(f"closed form: |K| error {amplitude_error:.2e}, phase error {phase_error:.2e} rad "
@@ -433,15 +571,14 @@ def test_linear_branch_matches_closed_form_dynamic_stiffness(force_fmu):
 
 
 @needs_compiler
-def test_changing_fmi_parameters_changes_the_force_as_the_closed_form_says(force_fmu):
+def test_changing_fmi_parameters_changes_the_force_as_the_closed_form_says(linear_force_fmu):
     constants = _linear_constants(VECTOR_A, damping=2000.0)
     changed = {**VECTOR_A, "initial_pressure": 3.0e5, "reservoir_volume": 0.01}
-    start_values = {"flow_exponent": 1.0, "friction_factor": constants["friction_factor"],
-                    "initial_pressure": 3.0e5, "reservoir_volume": 0.01}
+    start_values = {"initial_pressure": 3.0e5, "reservoir_volume": 0.01}
     closed_form = dynamic_stiffness(coefficients(changed, constants), 1.0)
     original = dynamic_stiffness(coefficients(VECTOR_A, constants), 1.0)
     assert abs(closed_form / original - 1) > 0.2  # a change the comparison can see
-    measured = _steady_state_stiffness(force_fmu, start_values)
+    measured = _steady_state_stiffness(linear_force_fmu, start_values)
     print(f"changed parameters: |K| error {abs(measured) / abs(closed_form) - 1:.2e}, phase error "
           f"{np.angle(measured) - np.angle(closed_form):.2e} rad (K = {measured:.2f} vs {closed_form:.2f} N/m)")
     assert abs(abs(measured) / abs(closed_form) - 1) < STIFFNESS_TOLERANCE
@@ -475,6 +612,151 @@ def test_quarter_car_against_cvodes(car, interface, request):
           + ", ".join(f"{n} {e:.2e}" for n, e in zip(CAR_OUTPUTS, errors, strict=True)))
     for i, name in enumerate(CAR_OUTPUTS):
         assert_allclose(values[:, i], expected[:, i], rtol=0, atol=TOLERANCE[interface] * scales[i], err_msg=name)
+
+
+# --------------------------------------------------------------------------------------------
+# Every FMU against the package's own CVODES simulation (airspring.analysis.simulation.simulate)
+# --------------------------------------------------------------------------------------------
+
+ROAD = Sine(amplitude=0.05, frequency=1.5)  # 50 mm at 1.5 Hz, 1 s
+AIR_CAR = {**VECTOR_A, **{k: PASSIVE[k] for k in VEHICLE_PARAMETERS}}  # the package's air cars' parameters
+PACKAGE_CARS = {
+    "passive": (build_passive_quarter_car, PASSIVE),
+    "gensys": (lambda: build_air_quarter_car(CONSTANTS), AIR_CAR),
+    "polytropic": (lambda: build_polytropic_quarter_car(CONSTANTS), AIR_CAR),
+}
+# Tolerances against the package's simulation, relative to each compared output's amplitude:
+# * Model Exchange, 1e-6: DOP853 at rtol 1e-11 against CVODES at reltol 1e-10 / abstol 1e-12,
+#   both with the exact inputs. Observed: at most 7e-8 (wheel velocity of the air cars).
+# * Co-Simulation, 1e-5 at communication step 2e-4 s: within a step the FMU extrapolates the inputs
+#   linearly from their exact values and derivatives, which departs from the sine by up to
+#   (omega h)^2 / 2 = 1.8e-6 of its amplitude; RK4 at 1e-4 s adds < 1e-8. Observed: at most
+#   2.6e-6 (tyre force), 2.3e-6 for the force elements.
+PACKAGE_TOLERANCE = {"ModelExchange": 1e-6, "CoSimulation": 1e-5}
+CS_STEP = 2e-4
+
+
+def _package_run(car, step):
+    build, parameters = PACKAGE_CARS[car]
+    model = build()
+    times = np.arange(round(1.0 / step) + 1) * step
+    return model, package_simulate(model, parameters, ROAD, times=times)
+
+
+def _compare(values, expected, names, tolerance, label):
+    scales = np.max(np.abs(expected), axis=0)
+    assert np.all(scales > 0), label
+    errors = np.max(np.abs(values - expected), axis=0) / scales
+    print(f"{label}: max errors relative to each output's amplitude: "
+          + ", ".join(f"{n} {e:.1e}" for n, e in zip(names, errors, strict=True)))
+    for i, name in enumerate(names):
+        assert_allclose(values[:, i], expected[:, i], rtol=0, atol=tolerance * scales[i], err_msg=f"{label} {name}")
+
+
+@needs_compiler
+@pytest.mark.parametrize("interface", ["ModelExchange", "CoSimulation"])
+@pytest.mark.parametrize("car", ["passive", "gensys", "polytropic"])
+def test_quarter_car_fmu_agrees_with_the_package_simulation(car, interface, request):
+    path = request.getfixturevalue(f"{car}_fmu")
+    model, run = _package_run(car, STEP)
+    times = run.time if interface == "ModelExchange" else np.arange(round(1.0 / CS_STEP) + 1) * CS_STEP
+    names = [*model.states, *[n for n in model.outputs if n not in model.states]]
+    values = DRIVERS[interface](path, times, exact_sine(CAR_INPUTS, ROAD.amplitude, ROAD.frequency), names)
+    values = values[:: round(STEP / (times[1] - times[0]))]
+    expected = np.column_stack([run[n] for n in names])
+    for i, name in enumerate(names):  # pressures and ratios about their rest value: the tolerance is on the swing
+        if name.endswith(("pressure", "ratio")):
+            values[:, i] -= expected[0, i]
+            expected[:, i] -= expected[0, i]
+    _compare(values, expected, names, PACKAGE_TOLERANCE[interface], f"{car} car, {interface}")
+
+
+@needs_compiler
+@pytest.mark.parametrize("interface", ["ModelExchange", "CoSimulation"])
+@pytest.mark.parametrize("model", ["gensys", "polytropic"])
+def test_force_element_fmu_reproduces_the_air_spring_of_the_package_car(model, interface, request):
+    """Driven by the deflection of the package's simulation of the air car, the force-element FMU
+    gives that simulation's air-spring force F_a and internal state. Between the samples (every
+    2e-4 s) the deflection is the cubic Hermite interpolant of the sampled deflection and rate."""
+    path = request.getfixturevalue("force_fmu" if model == "gensys" else "polytropic_force_fmu")
+    _, run = _package_run(model, CS_STEP)
+    rate = run["body_velocity"] - run["wheel_velocity"]
+    wheel_acceleration = np.gradient(run["wheel_velocity"], run.time, edge_order=2)
+    deflection = CubicHermiteSpline(run.time, run["suspension_deflection"], rate)
+    deflection_rate = CubicHermiteSpline(run.time, rate, run["body_acceleration"] - wheel_acceleration)
+
+    def inputs(t):
+        d, v, a = float(deflection(t)), float(deflection_rate(t)), float(deflection_rate(t, 1))
+        return {"deflection": d, "deflection_rate": v}, {"deflection": v, "deflection_rate": a}
+
+    state = "internal_displacement" if model == "gensys" else "pipe_air_displacement"
+    stride = round(STEP / CS_STEP) if interface == "ModelExchange" else 1
+    values = DRIVERS[interface](path, run.time[::stride], inputs, ["force", state])
+    expected = np.column_stack([run["air_spring_force"][::stride], run[state][::stride]])
+    assert np.max(np.abs(expected[:, 0])) > 100.0  # hundreds of newtons: not a comparison between zeros
+    _compare(values, expected, ["force", state], PACKAGE_TOLERANCE[interface], f"{model} force element, {interface}")
+
+
+# --------------------------------------------------------------------------------------------
+# The command line: airspring export --fmu
+# --------------------------------------------------------------------------------------------
+
+FMU_FILES = {"air_spring_gensys.fmu", "air_spring_polytropic.fmu", "quarter_car_passive.fmu",
+             "quarter_car_gensys.fmu", "quarter_car_polytropic.fmu"}
+
+
+@needs_compiler
+@pytest.mark.slow
+def test_cli_export_fmu_writes_the_fmus_beside_the_casadi_functions(tmp_path):
+    """``python -m airspring export --fmu --out DIR``: the CasADi export and, in addition, the FMUs."""
+    out = tmp_path / "export"
+    completed = subprocess.run([sys.executable, "-m", "airspring", "export", "--fmu", "--out", str(out)],
+                               capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert completed.returncode == 0, completed.stderr
+    assert {p.name for p in out.glob("*.fmu")} == FMU_FILES
+    assert (out / "manifest.json").is_file()
+    assert "the initial design of the problem" in completed.stdout
+    for path in out.glob("*.fmu"):
+        assert validate_fmu(str(path)) == []
+
+
+def _result(tmp_path, design, success=True):
+    path = tmp_path / "result.json"
+    path.write_text(json.dumps({"success": success, "status": "Solve_Succeeded" if success else "Infeasible",
+                                "message": "", "design": design}))
+    return path
+
+
+@needs_compiler
+@pytest.mark.slow
+def test_cli_fmu_only_takes_the_identified_design(tmp_path, capsys):
+    from airspring.cli.export import main
+
+    design = {**VECTOR_A, "initial_pressure": 4.2e5, "pipe_length": 2.5}
+    assert main(["--fmu-only", "--design", str(_result(tmp_path, design)), "--out", str(tmp_path / "out")]) == 0
+    assert {p.name for p in (tmp_path / "out").iterdir()} == FMU_FILES  # the FMUs only
+    assert "the identified design of" in capsys.readouterr().out
+    for name in FMU_FILES - {"quarter_car_passive.fmu"}:
+        variables = {v.name: v for v in fmpy.read_model_description(str(tmp_path / "out" / name)).modelVariables}
+        assert {n: float(variables[n].start) for n in DESIGN_PARAMETERS} == design
+
+
+def test_cli_refuses_a_failed_identification_a_bad_design_and_a_missing_compiler(tmp_path, monkeypatch, capsys):
+    from airspring.cli.export import main
+
+    failed = _result(tmp_path, VECTOR_A, success=False)
+    assert main(["--fmu", "--design", str(failed), "--out", str(tmp_path / "a")]) == 2
+    assert "did not succeed" in capsys.readouterr().err
+    bad = _result(tmp_path, {**VECTOR_A, "bag_height": -1.0})
+    assert main(["--fmu", "--design", str(bad), "--out", str(tmp_path / "b")]) == 2
+    error = capsys.readouterr().err
+    assert "'design.bag_height'" in error and "-1.0" in error and str(bad) in error
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("PATH", str(tmp_path))  # no compiler on PATH
+    assert main(["--fmu", "--out", str(tmp_path / "c")]) == 2
+    error = capsys.readouterr().err.strip()
+    assert len(error.splitlines()) == 1 and "no C compiler found: none of cc, gcc, clang is on PATH" in error
+    assert not any((tmp_path / n).exists() for n in "abc")
 
 
 # --------------------------------------------------------------------------------------------
@@ -526,7 +808,9 @@ def test_fmu_state_save_restore_and_serialise(force_fmu):
 
 
 @needs_compiler
-def test_out_of_range_parameter_is_refused_with_a_logged_message(force_fmu):
+@pytest.mark.parametrize("name, value", [("flow_exponent", 0.5), ("flow_exponent", 1.0), ("polytropic_index", 0.5)])
+def test_out_of_range_parameter_is_refused_with_a_logged_message(force_fmu, name, value):
+    """Outside the registry's range, or another value of a constant built into the C (beta)."""
     messages = []
 
     def logger(component, instance, status, category, message):
@@ -534,8 +818,8 @@ def test_out_of_range_parameter_is_refused_with_a_logged_message(force_fmu):
 
     with pytest.raises(FMICallException, match="fmi2SetReal"):
         fmpy.simulate_fmu(str(force_fmu), fmi_type="CoSimulation", stop_time=0.01,
-                          start_values={"flow_exponent": 0.5}, logger=logger)
-    assert any(status == 3 and "flow_exponent" in text and "outside" in text for status, text in messages), messages
+                          start_values={name: value}, logger=logger)
+    assert any(status == 3 and name in text and "outside" in text for status, text in messages), messages
 
 
 @needs_compiler
@@ -649,8 +933,8 @@ def test_missing_compiler_gives_a_clear_error(tmp_path, monkeypatch):
 
 
 def test_bad_arguments_are_named(tmp_path):
-    with pytest.raises(FmuError, match="'polytropic'.*'gensys'"):
-        air_spring_force_element_fmu(tmp_path / "a.fmu", constants=CONSTANTS, model="polytropic")
+    with pytest.raises(FmuError, match="'isothermal'.*'gensys', 'polytropic'"):
+        air_spring_force_element_fmu(tmp_path / "a.fmu", constants=CONSTANTS, model="isothermal")
     with pytest.raises(FmuError, match="missing bend_loss; unknown bend_losses"):
         constants = {**{k: v for k, v in CONSTANTS.items() if k != "bend_loss"}, "bend_losses": 0.3}
         air_spring_force_element_fmu(tmp_path / "a.fmu", constants=constants)

@@ -15,7 +15,8 @@ __all__ = ["main", "SUBCOMMANDS"]
 #: Subcommand -> (module, one line of help).
 SUBCOMMANDS = {
     "identify": ("airspring.cli.identify", "identify the air-spring design of a problem (default: the article's case)"),
-    "export": ("airspring.cli.export", "write the models, simulators and the identification as CasADi functions"),
+    "export": ("airspring.cli.export", "write the models, simulators and the identification as CasADi functions "
+               "(and FMI 2.0 FMUs with --fmu)"),
     "map": ("airspring.cli.map", "map where the air cars' body transmissibility stays within 1 dB of the passive car's"),
 }
 
