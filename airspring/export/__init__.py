@@ -1,10 +1,12 @@
 """Exported CasADi functions: build them (:mod:`.functions`), write and load them (:mod:`.files`).
 
-``python -m airspring.export`` (or ``airspring export``) writes them for a problem.
+``python -m airspring.export`` (or ``airspring export``) writes them for a problem;
+the full car's model functions (:mod:`.full_car`) go into the ``full_car/`` group.
 """
 
 from airspring.export.files import (
     C_BASENAME,
+    FULL_CAR_GROUP,
     MANIFEST_NAME,
     ExportError,
     export,
@@ -13,4 +15,4 @@ from airspring.export.files import (
     read_manifest,
 )
 
-__all__ = ["C_BASENAME", "MANIFEST_NAME", "ExportError", "export", "load_export", "load_function", "read_manifest"]
+__all__ = ["C_BASENAME", "FULL_CAR_GROUP", "MANIFEST_NAME", "ExportError", "export", "load_export", "load_function", "read_manifest"]

@@ -5,7 +5,11 @@ function (models, GENSYS coefficient map, one-road simulators, the
 identification), C code of the model functions (``airspring_models.c`` and
 ``.h``) and ``manifest.json``, which lists every function with its file,
 SHA-256, the CasADi version that wrote it, and the name, shape, unit and
-meaning of every input and output. The files need only ``casadi`` (and the
+meaning of every input and output. The full car's model functions
+(:mod:`airspring.export.full_car`) are always written as the group
+``full_car/``: a subfolder with its own ``manifest.json`` (the same format, so
+:func:`load_export` reads it) and C code ``airspring_full_car.c``; the top
+manifest lists it under ``groups``. The files need only ``casadi`` (and the
 CasADi version that wrote them) to load; :func:`load_function` is the
 package's checked loader. The functions themselves are built by
 :mod:`airspring.export.functions`; docs/export.md lists them with their signatures.
@@ -30,7 +34,16 @@ from airspring.numerics import sample_grid
 from airspring.problem.problem import Problem
 from airspring.storage import write_atomic
 
-__all__ = ["ExportError", "export", "load_function", "load_export", "read_manifest", "MANIFEST_NAME", "C_BASENAME"]
+__all__ = [
+    "ExportError",
+    "export",
+    "load_function",
+    "load_export",
+    "read_manifest",
+    "MANIFEST_NAME",
+    "C_BASENAME",
+    "FULL_CAR_GROUP",
+]
 
 MANIFEST_NAME = "manifest.json"
 C_BASENAME = "airspring_models"
@@ -39,6 +52,9 @@ FORMAT, FORMAT_VERSION = "airspring-export", 1
 #: 5 MB per road and second of horizon (CasADi serializes Ipopt's derivative
 #: functions), so the default is short; the problem's own horizon when shorter.
 IDENTIFICATION_HORIZON = 2.0
+#: The full car's model functions go into this subfolder, with their own manifest and C code.
+FULL_CAR_GROUP = "full_car"
+FULL_CAR_C_BASENAME = "airspring_full_car"
 
 
 # -- writing -----------------------------------------------------------------
@@ -100,8 +116,12 @@ def export(
         Whether to generate C code of the model functions.
     printer : callable, optional
         Receives one line per file written.
+
+    The full car's model functions are written too, into ``out/full_car/``
+    with their own manifest (module notes); the returned manifest's
+    ``groups["full_car"]`` names it and its functions.
     """
-    from airspring.export.functions import coefficient_map, generate_c, identification, model_functions
+    from airspring.export.functions import coefficient_map, identification, model_functions
     from airspring.export.functions import simulators as sims
 
     if problem is None:
@@ -127,6 +147,37 @@ def export(
         exported += sims(problem, sample_grid(problem.horizon, step))
     if identification_horizon > 0:
         exported.append(identification(problem, identification_horizon))
+    functions, c_record = _write_functions(folder, exported, c_code, C_BASENAME, say)
+    manifest: dict[str, Any] = {
+        **_header(),
+        "problem": {"source": problem.source, "title": problem.title, "horizon": problem.horizon,
+                    "roads": [c.name for c in problem.roads], "checks": [r.name for r in problem.checks]},
+        "functions": functions,
+    }
+    if c_record:
+        manifest["c_code"] = c_record
+    manifest["groups"] = {
+        FULL_CAR_GROUP: _write_full_car_group(folder / FULL_CAR_GROUP, problem, c_code, say),
+    }
+    write_atomic(folder / MANIFEST_NAME, json.dumps(manifest, indent=1, allow_nan=False) + "\n")
+    say(f"wrote {folder / MANIFEST_NAME} ({len(functions)} functions, CasADi {ca.__version__})")
+    return manifest
+
+
+def _header() -> dict[str, Any]:
+    return {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "airspring_version": __version__,
+        "casadi_version": ca.__version__,
+        "created": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
+
+
+def _write_functions(
+    folder: Path, exported: list, c_code: bool, basename: str, say: Callable[[str], None]
+) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """Save each exported function (and C code of those that have it) in ``folder``; their manifest records."""
     functions = {}
     for item in exported:
         path = folder / f"{item.name}.casadi"
@@ -141,37 +192,61 @@ def export(
             "inputs": _io_records(item.function, item.inputs, inputs=True),
             "outputs": _io_records(item.function, item.outputs, inputs=False),
             "settings": item.settings,
-            "c_code": f"{C_BASENAME}.c" if (c_code and item.c_code) else None,
+            "c_code": f"{basename}.c" if (c_code and item.c_code) else None,
         }
         say(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
+    if not c_code:
+        return functions, None
+    from airspring.export.functions import generate_c
+
+    names = [item.name for item in exported if item.c_code]
+    source, header = generate_c([item.function for item in exported if item.c_code], folder, basename)
+    record = {
+        "source": source.name,
+        "header": header.name,
+        "sha256": _sha256(source),
+        "functions": names,
+        "casadi_real": "double",
+        "casadi_int": "long long int",
+        "build": f"cc -shared -fPIC -O2 {source.name} -o lib{basename}.so -lm",
+        "api": "int NAME(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem); "
+        "NAME_work(&n_arg, &n_res, &n_iw, &n_w) gives the sizes",
+    }
+    say(f"wrote {source} and {header.name}")
+    return functions, record
+
+
+def _write_full_car_group(
+    group: Path, problem: Problem, c_code: bool, say: Callable[[str], None]
+) -> dict[str, Any]:
+    """The ``full_car/`` group: its own folder and manifest (loadable with :func:`load_export`)."""
+    from airspring.export.full_car import full_car_functions
+
+    if group.exists() and not group.is_dir():
+        raise ExportError(f"output {group} exists and is not a folder")
+    group.mkdir(exist_ok=True)
+    for stale in group.glob("*.partial"):
+        stale.unlink(missing_ok=True)
+    (group / MANIFEST_NAME).unlink(missing_ok=True)
+    exported = full_car_functions(problem.constants, eps=float(problem.eps_schedule[-1]))
+    functions, c_record = _write_functions(group, exported, c_code, FULL_CAR_C_BASENAME, say)
     manifest: dict[str, Any] = {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
-        "airspring_version": __version__,
-        "casadi_version": ca.__version__,
-        "created": datetime.now(UTC).isoformat(timespec="seconds"),
-        "problem": {"source": problem.source, "title": problem.title, "horizon": problem.horizon,
-                    "roads": [c.name for c in problem.roads], "checks": [r.name for r in problem.checks]},
+        **_header(),
+        "group": FULL_CAR_GROUP,
+        "description": "The full car of model.md section 9 (seven degrees of freedom): right-hand side, "
+        "outputs and jump map, passive, GENSYS air and polytropic air",
         "functions": functions,
     }
-    if c_code:
-        names = [item.name for item in exported if item.c_code]
-        source, header = generate_c([item.function for item in exported if item.c_code], folder, C_BASENAME)
-        manifest["c_code"] = {
-            "source": source.name,
-            "header": header.name,
-            "sha256": _sha256(source),
-            "functions": names,
-            "casadi_real": "double",
-            "casadi_int": "long long int",
-            "build": f"cc -shared -fPIC -O2 {source.name} -o lib{C_BASENAME}.so -lm",
-            "api": "int NAME(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem); "
-            "NAME_work(&n_arg, &n_res, &n_iw, &n_w) gives the sizes",
-        }
-        say(f"wrote {source} and {header.name}")
-    write_atomic(folder / MANIFEST_NAME, json.dumps(manifest, indent=1, allow_nan=False) + "\n")
-    say(f"wrote {folder / MANIFEST_NAME} ({len(functions)} functions, CasADi {ca.__version__})")
-    return manifest
+    if c_record:
+        manifest["c_code"] = c_record
+    write_atomic(group / MANIFEST_NAME, json.dumps(manifest, indent=1, allow_nan=False) + "\n")
+    say(f"wrote {group / MANIFEST_NAME} ({len(functions)} functions)")
+    return {
+        "folder": group.name,
+        "manifest": f"{group.name}/{MANIFEST_NAME}",
+        "sha256": _sha256(group / MANIFEST_NAME),
+        "functions": list(functions),
+    }
 
 
 # -- reading -----------------------------------------------------------------

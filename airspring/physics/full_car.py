@@ -44,8 +44,9 @@ rear_left, rear_right``.
 The jump map takes a vector of four road jumps (one per corner, in corner
 order) and kicks each wheel's velocity by ``c_ti jump_i / m_ui`` (model.md
 section 4). :func:`airspring.simulate` drives one road input pair and a scalar
-jump, so it does not take this model; integrate it with ``casadi.integrator`` on
-``model.rhs`` (``tests/test_full_car.py`` does).
+jump, so it does not take this model: :func:`airspring.car.simulate.simulate_full_car`
+integrates it with CVODES over a :class:`~airspring.car.roads.CarRoad` (the four
+corners' roads, the rear ones delayed by the wheelbase over the speed).
 """
 
 from __future__ import annotations

@@ -1,0 +1,82 @@
+"""The full car's model functions for the export (the ``full_car/`` group of an export folder).
+
+Three full cars of :func:`airspring.physics.full_car.build_full_car`, both axles
+alike: ``full_car_passive`` (the Table 2 springs and dampers), ``full_car_gensys``
+(a GENSYS air spring per corner, the design per axle) and
+``full_car_polytropic`` (the two-volume air spring of model.md section 8). For
+each, as for the quarter cars (:func:`airspring.export.functions.model_functions`):
+
+* ``<car>_rhs(x, u, p) -> xdot`` and ``<car>_outputs(x, u, p) -> ...``, exact;
+* ``<car>_rhs_smooth`` and ``<car>_outputs_smooth`` with the smoothing width
+  ``eps`` as a fourth input (default: the problem's final width);
+* ``<car>_jump(x, jump_size, p) -> x_plus``, ``jump_size`` the four corners'
+  road jumps in corner order (front_left, front_right, rear_left, rear_right).
+
+``u`` is each corner's road displacement and rate; ``p`` the model's parameters
+(:func:`~airspring.physics.full_car.full_car_parameters` orders them); the
+elements of ``x``, ``u``, ``p`` and every output are named, with units and
+meanings from :mod:`airspring.registry`. All SX, so CasADi generates C for them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from airspring.export.functions import Exported, _renamed, describe, element
+from airspring.physics.full_car import CORNERS, build_full_car
+
+__all__ = ["FULL_CAR_KINDS", "full_car_functions"]
+
+#: The exported full cars: name -> (suspension of both axles, description).
+FULL_CAR_KINDS = {
+    "full_car_passive": ("passive", "passive full car (Table 2 springs and dampers)"),
+    "full_car_gensys": ("gensys", "full car with a GENSYS air spring per corner (design per axle)"),
+    "full_car_polytropic": ("polytropic", "full car with a polytropic two-volume air spring per corner"),
+}
+
+
+def _rate_unit(unit: str) -> str:
+    return {"m": "m/s", "m/s": "m/s^2", "rad": "rad/s", "rad/s": "rad/s^2"}.get(unit, f"({unit})/s")
+
+
+def full_car_functions(constants: Mapping[str, float], *, eps: float) -> list[Exported]:
+    """Right-hand side, outputs (exact and smooth) and jump map of the three full cars (module notes)."""
+    result = []
+    for car, (kind, title) in FULL_CAR_KINDS.items():
+        exact = build_full_car(front=kind, rear=kind, constants=constants, smoothing="exact", eps=eps)
+        smooth = build_full_car(front=kind, rear=kind, constants=constants, smoothing="smooth", eps=eps)
+        states = [element(n) for n in exact.states]
+        x = describe("x", "State vector", elements=states)
+        u = describe("u", "Road input vector, each corner's road displacement and rate",
+                     elements=[element(n) for n in exact.inputs])
+        p = describe("p", "Parameter vector", elements=[element(n) for n in exact.parameters])
+        rates = [element(n, _rate_unit(exact.units[n]), f"d/dt {n}") for n in exact.states]
+        xdot = {"xdot": describe("xdot", "Time derivative of the state", elements=rates)}
+        outputs = {n: describe(n) for n in exact.outputs}
+        plain = {"x": x, "u": u, "p": p}
+        with_eps = {**plain, "eps": describe("eps")}
+        jumps = [element(f"jump_size_{c}", "m", f"Road jump z_r(t+) - z_r(t-) under the {c.replace('_', '-')} wheel")
+                 for c in CORNERS]
+        jump_io = {"x": x, "jump_size": describe("jump_size", "Road jump under each wheel (corner order)",
+                                                 elements=jumps), "p": p}
+        x_plus = {"x_plus": describe("x_plus", "State just after the jump (each wheel's velocity kicked by "
+                                     "c_t jump / m_u)", elements=states)}
+        settings = {"front": kind, "rear": kind, "corners": list(CORNERS)}
+        if kind != "passive":
+            settings["constants"] = dict(constants)
+        smooth_settings = {**settings, "eps_default": eps}
+        table = [
+            ("rhs", exact.rhs, {}, "Right-hand side, exact", plain, xdot, settings),
+            ("rhs_smooth", smooth.rhs_eps, {"eps": eps}, "Right-hand side, smooth stand-ins of width eps",
+             with_eps, xdot, smooth_settings),
+            ("outputs", exact.output_function, {}, "Outputs, exact", plain, outputs, settings),
+            ("outputs_smooth", smooth.output_function_eps, {"eps": eps}, "Outputs, smooth stand-ins of width eps",
+             with_eps, outputs, smooth_settings),
+            ("jump", exact.jump_function, {}, "State just after road jumps (the wheel-velocity kicks)",
+             jump_io, x_plus, settings),
+        ]
+        for what, function, defaults, text, inputs, outs, where in table:
+            renamed = _renamed(function, f"{car}_{what}", defaults)
+            result.append(Exported(renamed, "full_car_model", f"{title.capitalize()}: {text}", inputs, outs, where,
+                                   c_code=True))
+    return result
