@@ -1980,12 +1980,20 @@ PHYSICAL = [
 ]
 
 
+def _cells(file_name: str) -> list[tuple[str, str]]:
+    """The cells kept in their own file, ``docs/notebooks/cells_<topic>.py`` (``CELLS``)."""
+    namespace = {"md": md, "code": code}
+    exec(compile((HERE / file_name).read_text(encoding="utf-8"), file_name, "exec"), namespace)
+    return namespace["CELLS"]
+
+
 NOTEBOOKS = {
     "01_article_reproduced.ipynb": ARTICLE,
     "02_model_tour.ipynb": TOUR,
     "03_identifiability_and_equivalent_designs.ipynb": FAMILY,
     "04_reuse_exported_functions.ipynb": REUSE,
     "05_physical_equivalence.ipynb": PHYSICAL,
+    "07_rig_and_fmu.ipynb": _cells("cells_rig_and_fmu.py"),
 }
 
 

@@ -1,0 +1,114 @@
+"""What a rig fit determines: uncertainty of the coefficients and of the design, free directions.
+
+GENSYS's force depends on the design only through ``(C_z1, C_z2, M, b_z)``
+(model.md section 2), so a rig determines at most those four: the
+uncertainty (:mod:`airspring.analysis.uncertainty`) is computed for them from
+the residuals' sensitivity to them, and for the six design parameters from the
+same sensitivity times ``dc/d design``, whose two free directions are named
+(pressure and bag diameter as the free coordinates where they parametrise the
+kernel, as ``--identifiability`` does) and compared with the analytic kernel
+(:func:`airspring.analysis.identifiability.analytic_kernel`). The polytropic
+spring is fitted in the design itself; its coefficients' intervals follow by
+the delta method where they are estimable.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from airspring.analysis.identifiability import _canonical_basis, analytic_kernel, principal_angles
+from airspring.analysis.uncertainty import UncertaintyReport, uncertainty, with_profiles
+from airspring.physics.gensys import coefficient_expressions
+from airspring.registry import DESIGN_PARAMETERS, RESPONSE_COEFFICIENTS
+from airspring.rig.fit import RigSolution, RigTranscription
+
+__all__ = ["RigUncertainty", "rig_uncertainty", "coefficient_gradient"]
+
+
+def coefficient_gradient(design: dict[str, float], constants: dict[str, float]) -> np.ndarray:
+    """``d (C_z1, C_z2, M, b_z) / d design`` at a design (4 x 6, physical units)."""
+    symbols = ca.SX.sym("design", len(DESIGN_PARAMETERS))
+    values = coefficient_expressions({n: symbols[i] for i, n in enumerate(DESIGN_PARAMETERS)}, constants)
+    c = ca.vertcat(*[values[n] for n in RESPONSE_COEFFICIENTS])
+    function = ca.Function("coefficient_gradient", [symbols], [ca.jacobian(c, symbols)])
+    return np.array(function([design[n] for n in DESIGN_PARAMETERS]))
+
+
+class RigUncertainty:
+    """The uncertainty of one rig fit: ``coefficients`` and ``design`` reports, and the free directions."""
+
+    def __init__(self, coefficients: UncertaintyReport | dict[str, Any], design: UncertaintyReport,
+                 free_directions: list[dict[str, float]], free_coordinates: tuple[str, ...],
+                 kernel_angle: float | None) -> None:
+        self.coefficients, self.design = coefficients, design
+        self.free_directions, self.free_coordinates, self.kernel_angle = free_directions, free_coordinates, kernel_angle
+
+    def coefficient_intervals(self) -> dict[str, tuple[float, float] | None]:
+        if isinstance(self.coefficients, UncertaintyReport):
+            return {n: self.coefficients.interval(n) for n in RESPONSE_COEFFICIENTS}
+        return {n: (v["lower"], v["upper"]) if v["estimable"] else None
+                for n, v in self.coefficients["parameters"].items()}
+
+    def as_dict(self) -> dict[str, Any]:
+        coefficients = self.coefficients.as_dict() if isinstance(self.coefficients, UncertaintyReport) else {
+            "method": "delta method from the design's covariance", "parameters": self.coefficients["parameters"]}
+        return {
+            "coefficients": coefficients,
+            "design": self.design.as_dict(),
+            "design_free_directions": {
+                "count": len(self.free_directions),
+                "free_coordinates": list(self.free_coordinates),
+                "directions_log_design": self.free_directions,
+                "largest_angle_to_analytic_kernel_rad": self.kernel_angle,
+                "meaning": "moving the design along these directions (in log coordinates, relative changes) "
+                           "leaves the rig force unchanged: the rig cannot tell these designs apart",
+            },
+        }
+
+
+def rig_uncertainty(transcription: RigTranscription, solution: RigSolution, *, profiles: bool = True,
+                    level: float | None = None) -> RigUncertainty:
+    """Covariance, intervals, free directions and (optionally) coefficient profiles of a rig fit."""
+    settings = transcription.settings
+    level = settings.confidence if level is None else level
+    sensitivity = transcription.sensitivity(solution)
+    errors = np.concatenate([fitted - rec.force for fitted, rec in zip(solution.fitted_force, transcription.records)])
+    gradient = coefficient_gradient(solution.design, transcription.constants)
+    design_values = [solution.design[n] for n in DESIGN_PARAMETERS]
+    # the fit minimised sum_r w_r mean_r(e^2): per-sample weights w_r / N_r (the same noise on every sample)
+    weights = np.concatenate([np.full(r.samples, r.weight / r.samples) for r in transcription.records])
+    if transcription.air_spring == "gensys":
+        values = [solution.parameters[n] for n in RESPONSE_COEFFICIENTS]
+        coefficients: Any = uncertainty(sensitivity, errors, RESPONSE_COEFFICIENTS, values, level=level, weights=weights)
+        design = uncertainty(sensitivity @ gradient, errors, DESIGN_PARAMETERS, design_values, level=level,
+                             weights=weights)
+        if profiles and settings.profile_points:
+            coefficients = with_profiles(coefficients, _resolver(transcription, solution),
+                                         points=settings.profile_points, width=settings.profile_width)
+    else:
+        design = uncertainty(sensitivity, errors, DESIGN_PARAMETERS, design_values, level=level, weights=weights)
+        coefficients = design.derived(gradient, RESPONSE_COEFFICIENTS,
+                                      [solution.coefficients[n] for n in RESPONSE_COEFFICIENTS])
+    null = np.array([[d.get(n, 0.0) for n in DESIGN_PARAMETERS] for d in design.free_directions]).T
+    free, coordinates, angle = [], (), None
+    if null.size:
+        basis, coordinates = _canonical_basis(null)
+        free = [{n: float(v) for n, v in zip(DESIGN_PARAMETERS, basis[:, k])} for k in range(basis.shape[1])]
+        kernel = analytic_kernel(solution.design, transcription.constants)
+        if transcription.air_spring == "gensys" and kernel.shape[1] == null.shape[1]:
+            angle = float(np.max(principal_angles(null, kernel)))
+    return RigUncertainty(coefficients, design, free, coordinates, angle)
+
+
+def _resolver(transcription: RigTranscription, solution: RigSolution):
+    """``resolve(name, value)``: the fit re-solved with one coefficient held, its weighted SSR (the
+    objective ``sum_r w_r mean_r(e^2)``; None if not converged)."""
+
+    def resolve(name: str, value: float) -> float | None:
+        result = transcription.solve(start=solution.x, hold={name: value})
+        return result.fun if result.success else None
+
+    return resolve

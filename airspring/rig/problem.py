@@ -1,0 +1,166 @@
+"""Read a rig problem (TOML with a top-level ``[rig]`` table): the spring, the box, the records.
+
+Layout (docs/rig.md gives every key)::
+
+    title = "..."
+    [rig]            settings (:class:`airspring.rig.fit.RigSettings`), air_spring = "gensys" | "polytropic"
+    [air_spring]     constants = built-in name or a path relative to the file
+    [design]         the design box, as in the car problems (problems/paper.toml)
+    [[records]]      file (CSV, relative to the TOML), column names, frequency, weight, smoothing
+
+Every error names the file, the key, the allowed range and the value given
+(the schema of :mod:`airspring.problem.schema`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from airspring.errors import AirspringError, ProblemError
+from airspring.problem.data import data_path
+from airspring.problem.loader import DESIGN_SECTION
+from airspring.problem.parameter_sets import UNITS, load_air_spring_constants
+from airspring.problem.problem import DesignSpace, road_name_problem
+from airspring.problem.schema import Field, Section, display_path, load_toml, validate
+from airspring.registry import DESIGN_PARAMETERS
+from airspring.rig.fit import RigSettings, rig_settings_section
+from airspring.rig.records import RigRecord
+from airspring.settings import from_table
+from airspring.tables import read_columns
+
+__all__ = ["RigProblem", "load_rig_problem", "is_rig_problem", "RIG_PROBLEM_SECTION", "RECORD_SECTION"]
+
+RIG_AIR_SPRING_SECTION = Section(
+    "air_spring",
+    "The air spring's constants (model.md section 2); the model is [rig] air_spring.",
+    (Field("constants", "", "Built-in constants name or a path relative to the problem file.", kind=str,
+           default="air_spring_constants"),),
+)
+
+RECORD_SECTION = Section(
+    "records",
+    "One rig record ([[records]]): a CSV of time, imposed deflection and measured force.",
+    (
+        Field("file", "", "CSV file, relative to the problem file.", kind=str),
+        Field("name", "", "Name in reports and figure files (default: the file's stem).", kind=str, default=None),
+        Field("time_column", "", "Time column (s).", kind=str, default="time"),
+        Field("deflection_column", "", "Imposed deflection column (m, extension positive).", kind=str,
+              default="deflection"),
+        Field("force_column", "", "Measured force column (N, positive when extended).", kind=str, default="force"),
+        Field("rate_column", "", "Deflection-rate column (m/s); absent: the derivative of a spline.", kind=str,
+              default=None),
+        Field("frequency", "Hz", "Drive frequency of a sinusoidal record (for the dynamic stiffness).",
+              default=None, minimum=0.0, maximum=1000.0, exclusive_minimum=True),
+        Field("weight", "", "Weight w_r of this record's mean square in the objective.", default=1.0, minimum=0.0,
+              maximum=1e6, exclusive_minimum=True),
+        Field("smoothing", "", "Deflection between samples: 'none' (interpolating cubic spline) or 'gcv' "
+              "(smoothing spline, lam by cross-validation).", kind=str, default="none", choices=("none", "gcv")),
+        Field("smoothing_lambda", "s^3", "Smoothing spline lam (overrides smoothing).", default=None, minimum=0.0,
+              maximum=1e6, exclusive_minimum=True),
+    ),
+)
+
+RIG_PROBLEM_SECTION = Section(
+    "rig problem",
+    "A rig identification problem: the air spring alone, driven by imposed deflections.",
+    (Field("title", "", "One line saying what the problem is.", kind=str, default=""),),
+    (rig_settings_section(), RIG_AIR_SPRING_SECTION, DESIGN_SECTION),
+)
+
+#: Most records in one problem (each is a block of the NLP).
+MAX_RECORDS = 64
+
+
+@dataclass(frozen=True, eq=False)
+class RigProblem:
+    """A validated rig problem: settings, constants, design box and records."""
+
+    settings: RigSettings
+    constants: Mapping[str, float]
+    design: DesignSpace
+    records: tuple[RigRecord, ...]
+    source: str
+    title: str = ""
+
+
+def is_rig_problem(document: Mapping[str, Any]) -> bool:
+    """Whether a parsed TOML document is a rig problem: it has a top-level ``[rig]`` table."""
+    return isinstance(document, Mapping) and isinstance(document.get("rig"), Mapping)
+
+
+def _resolve(value: str, base: Path) -> Path:
+    candidate = Path(value) if Path(value).is_absolute() else base / value
+    if candidate.suffix == ".toml" or "/" in value or candidate.exists():
+        return candidate
+    return data_path("models", value)
+
+
+def load_rig_problem(path: str | Path) -> RigProblem:
+    """Load and validate a rig problem file (module notes); :class:`ProblemError` on bad input."""
+    file = Path(path)
+    source = display_path(file)
+    raw = load_toml(file, error=ProblemError)
+    if not is_rig_problem(raw):
+        raise ProblemError(f"{source} is not a rig problem: it needs a top-level [rig] table")
+    entries = raw.pop("records", None)
+    values = validate(raw, RIG_PROBLEM_SECTION, source=source, error=ProblemError)
+    if entries is None or (isinstance(entries, list) and not entries):
+        raise ProblemError(f"missing [[records]] in {source}: at least one rig record must be fitted")
+    if not isinstance(entries, list) or not all(isinstance(e, Mapping) for e in entries):
+        raise ProblemError(f"records in {source} must be an array of tables ([[records]]); got "
+                           f"{type(entries).__name__}")
+    if len(entries) > MAX_RECORDS:
+        raise ProblemError(f"records in {source}: at most {MAX_RECORDS} records; got {len(entries)}")
+    try:
+        constants = load_air_spring_constants(_resolve(values["air_spring"]["constants"], file.parent))
+    except AirspringError as error:
+        raise ProblemError(f"air_spring.constants = {values['air_spring']['constants']!r} in {source}: {error}") from error
+    design = values["design"]
+    if design["static_load"]:
+        raise ProblemError(f"design.static_load in {source} must be false for a rig problem (there is no car to "
+                           "carry); got true")
+    lower, upper, initial = {}, {}, {}
+    for name in DESIGN_PARAMETERS:
+        entry = design[name]
+        low, high = entry["lower"], entry["upper"]
+        if not low < high:
+            raise ProblemError(f"design.{name} in {source}: lower bound {low:g} must be below upper bound {high:g} "
+                               f"{UNITS[name]}")
+        guess = math.sqrt(low * high) if entry["initial"] is None else entry["initial"]
+        if not low <= guess <= high:
+            raise ProblemError(f"design.{name}.initial in {source} must be within [{low:g}, {high:g}] {UNITS[name]}; "
+                               f"got {guess:g}")
+        lower[name], upper[name], initial[name] = low, high, guess
+    records, names = [], set()
+    for index, entry in enumerate(entries):
+        where = f"records[{index}]"
+        spec = validate(entry, RECORD_SECTION, source=source, error=ProblemError, prefix=where)
+        csv = Path(spec["file"]) if Path(spec["file"]).is_absolute() else file.parent / spec["file"]
+        name = spec["name"] or csv.stem
+        problem = road_name_problem(name)
+        if problem:
+            raise ProblemError(f"{where}.name in {source}: {problem}")
+        if name in names:
+            raise ProblemError(f"{where}.name in {source}: record name {name!r} is used twice; names must be unique")
+        names.add(name)
+        columns = [spec["time_column"], spec["deflection_column"], spec["force_column"]]
+        if spec["rate_column"] is not None:
+            columns.append(spec["rate_column"])
+        data = read_columns(csv, columns, what=f"{where}.file in {source}:", error=ProblemError, minimum_rows=4)
+        smoothing: Any = spec["smoothing_lambda"] if spec["smoothing_lambda"] is not None else (
+            None if spec["smoothing"] == "none" else "gcv")
+        frequency = spec["frequency"]
+        duration = data[columns[0]][-1] - data[columns[0]][0]
+        if frequency is not None and frequency * duration < 1 - 1e-9:
+            raise ProblemError(f"{where}.frequency in {source}: the record lasts {duration:g} s, less than one period "
+                               f"of {frequency:g} Hz; at least one whole period is needed")
+        records.append(RigRecord(name, data[columns[0]], data[columns[1]], data[columns[2]],
+                                 data[columns[3]] if len(columns) == 4 else None, frequency, spec["weight"], smoothing,
+                                 display_path(csv)))
+    settings = from_table(RigSettings, values["rig"])
+    return RigProblem(settings, constants, DesignSpace(lower, upper, initial, scaling=design["scaling"]),
+                      tuple(records), source, values["title"])
