@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from airspring.export.functions import Exported, _renamed, describe, element
+from airspring.export.functions import Exported, car_functions, describe, element
 from airspring.physics.full_car import CORNERS, build_full_car
 
 __all__ = ["FULL_CAR_KINDS", "full_car_functions"]
@@ -35,48 +35,22 @@ FULL_CAR_KINDS = {
 }
 
 
-def _rate_unit(unit: str) -> str:
-    return {"m": "m/s", "m/s": "m/s^2", "rad": "rad/s", "rad/s": "rad/s^2"}.get(unit, f"({unit})/s")
-
-
 def full_car_functions(constants: Mapping[str, float], *, eps: float) -> list[Exported]:
     """Right-hand side, outputs (exact and smooth) and jump map of the three full cars (module notes)."""
     result = []
     for car, (kind, title) in FULL_CAR_KINDS.items():
         exact = build_full_car(front=kind, rear=kind, constants=constants, smoothing="exact", eps=eps)
         smooth = build_full_car(front=kind, rear=kind, constants=constants, smoothing="smooth", eps=eps)
-        states = [element(n) for n in exact.states]
-        x = describe("x", "State vector", elements=states)
-        u = describe("u", "Road input vector, each corner's road displacement and rate",
-                     elements=[element(n) for n in exact.inputs])
-        p = describe("p", "Parameter vector", elements=[element(n) for n in exact.parameters])
-        rates = [element(n, _rate_unit(exact.units[n]), f"d/dt {n}") for n in exact.states]
-        xdot = {"xdot": describe("xdot", "Time derivative of the state", elements=rates)}
-        outputs = {n: describe(n) for n in exact.outputs}
-        plain = {"x": x, "u": u, "p": p}
-        with_eps = {**plain, "eps": describe("eps")}
         jumps = [element(f"jump_size_{c}", "m", f"Road jump z_r(t+) - z_r(t-) under the {c.replace('_', '-')} wheel")
                  for c in CORNERS]
-        jump_io = {"x": x, "jump_size": describe("jump_size", "Road jump under each wheel (corner order)",
-                                                 elements=jumps), "p": p}
-        x_plus = {"x_plus": describe("x_plus", "State just after the jump (each wheel's velocity kicked by "
-                                     "c_t jump / m_u)", elements=states)}
         settings = {"front": kind, "rear": kind, "corners": list(CORNERS)}
         if kind != "passive":
             settings["constants"] = dict(constants)
-        smooth_settings = {**settings, "eps_default": eps}
-        table = [
-            ("rhs", exact.rhs, {}, "Right-hand side, exact", plain, xdot, settings),
-            ("rhs_smooth", smooth.rhs_eps, {"eps": eps}, "Right-hand side, smooth stand-ins of width eps",
-             with_eps, xdot, smooth_settings),
-            ("outputs", exact.output_function, {}, "Outputs, exact", plain, outputs, settings),
-            ("outputs_smooth", smooth.output_function_eps, {"eps": eps}, "Outputs, smooth stand-ins of width eps",
-             with_eps, outputs, smooth_settings),
-            ("jump", exact.jump_function, {}, "State just after road jumps (the wheel-velocity kicks)",
-             jump_io, x_plus, settings),
-        ]
-        for what, function, defaults, text, inputs, outs, where in table:
-            renamed = _renamed(function, f"{car}_{what}", defaults)
-            result.append(Exported(renamed, "full_car_model", f"{title.capitalize()}: {text}", inputs, outs, where,
-                                   c_code=True))
+        result += car_functions(
+            car, title.capitalize(), exact, smooth, eps=eps, settings=settings, group="full_car_model",
+            road_text="Road input vector, each corner's road displacement and rate",
+            jump_size=describe("jump_size", "Road jump under each wheel (corner order)", elements=jumps),
+            jump_text="State just after road jumps (the wheel-velocity kicks)",
+            x_plus_text="State just after the jump (each wheel's velocity kicked by c_t jump / m_u)",
+        )
     return result

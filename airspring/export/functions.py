@@ -136,33 +136,62 @@ def model_functions(constants: Mapping[str, float], *, eps: float) -> list[Expor
     result = []
     for car, build in builders.items():
         exact, smooth = build("exact"), build("smooth")
-        title = _CARS[car]
-        states = [element(n) for n in exact.states]
-        x = describe("x", "State vector", elements=states)
-        u = describe("u", "Road input vector", elements=[element(n) for n in exact.inputs])
-        p = describe("p", "Parameter vector", elements=[element(n) for n in exact.parameters])
-        rates = [element(n, {"m": "m/s", "m/s": "m/s^2"}[QUANTITIES[n].unit], f"d/dt {n}") for n in exact.states]
-        xdot = {"xdot": describe("xdot", "Time derivative of the state", elements=rates)}
-        outputs = {n: describe(n) for n in exact.outputs}
-        plain = {"x": x, "u": u, "p": p}
-        with_eps = {**plain, "eps": describe("eps")}
         settings = {} if car == "passive" else {"constants": dict(constants)}
-        smooth_settings = {**settings, "eps_default": eps}
-        jump_io = {"x": x, "jump_size": describe("jump_size"), "p": p}
-        x_plus = {"x_plus": describe("x_plus", "State just after the jump", elements=states)}
-        table = [
-            ("rhs", exact.rhs, {}, "Right-hand side, exact", plain, xdot, settings),
-            ("rhs_smooth", smooth.rhs_eps, {"eps": eps}, "Right-hand side, smooth stand-ins of width eps",
-             with_eps, xdot, smooth_settings),
-            ("outputs", exact.output_function, {}, "Outputs, exact", plain, outputs, settings),
-            ("outputs_smooth", smooth.output_function_eps, {"eps": eps}, "Outputs, smooth stand-ins of width eps",
-             with_eps, outputs, smooth_settings),
-            ("jump", exact.jump_function, {}, "State just after a road jump (the wheel-velocity kick)",
-             jump_io, x_plus, settings),
-        ]
-        for what, function, defaults, text, inputs, outs, where in table:
-            renamed = _renamed(function, f"{car}_{what}", defaults)
-            result.append(Exported(renamed, "model", f"{title}: {text}", inputs, outs, where, c_code=True))
+        result += car_functions(car, _CARS[car], exact, smooth, eps=eps, settings=settings, group="model")
+    return result
+
+
+def _rate_unit(unit: str) -> str:
+    """The unit of a state's time derivative."""
+    return {"m": "m/s", "m/s": "m/s^2", "rad": "rad/s", "rad/s": "rad/s^2"}.get(unit, f"({unit})/s")
+
+
+def car_functions(
+    car: str,
+    title: str,
+    exact: Any,
+    smooth: Any,
+    *,
+    eps: float,
+    settings: Mapping[str, Any],
+    group: str,
+    road_text: str = "Road input vector",
+    jump_size: Any = None,
+    jump_text: str = "State just after a road jump (the wheel-velocity kick)",
+    x_plus_text: str = "State just after the jump",
+) -> list[Exported]:
+    """``<car>_rhs``, ``_rhs_smooth``, ``_outputs``, ``_outputs_smooth`` and ``_jump`` of one
+    car (exact and smooth builds of one model), with their named inputs and outputs.
+
+    Shared by the quarter cars and the full cars (:mod:`airspring.export.full_car`),
+    which differ in the road input's description and the jump's size (one road,
+    or four corners).
+    """
+    states = [element(n) for n in exact.states]
+    x = describe("x", "State vector", elements=states)
+    u = describe("u", road_text, elements=[element(n) for n in exact.inputs])
+    p = describe("p", "Parameter vector", elements=[element(n) for n in exact.parameters])
+    rates = [element(n, _rate_unit(exact.units[n]), f"d/dt {n}") for n in exact.states]
+    xdot = {"xdot": describe("xdot", "Time derivative of the state", elements=rates)}
+    outputs = {n: describe(n) for n in exact.outputs}
+    plain = {"x": x, "u": u, "p": p}
+    with_eps = {**plain, "eps": describe("eps")}
+    smooth_settings = {**settings, "eps_default": eps}
+    jump_io = {"x": x, "jump_size": jump_size if jump_size is not None else describe("jump_size"), "p": p}
+    x_plus = {"x_plus": describe("x_plus", x_plus_text, elements=states)}
+    table = [
+        ("rhs", exact.rhs, {}, "Right-hand side, exact", plain, xdot, settings),
+        ("rhs_smooth", smooth.rhs_eps, {"eps": eps}, "Right-hand side, smooth stand-ins of width eps",
+         with_eps, xdot, smooth_settings),
+        ("outputs", exact.output_function, {}, "Outputs, exact", plain, outputs, settings),
+        ("outputs_smooth", smooth.output_function_eps, {"eps": eps}, "Outputs, smooth stand-ins of width eps",
+         with_eps, outputs, smooth_settings),
+        ("jump", exact.jump_function, {}, jump_text, jump_io, x_plus, settings),
+    ]
+    result = []
+    for what, function, defaults, text, inputs, outs, where in table:
+        renamed = _renamed(function, f"{car}_{what}", defaults)
+        result.append(Exported(renamed, group, f"{title}: {text}", inputs, outs, where, c_code=True))
     return result
 
 
