@@ -35,6 +35,7 @@ EXPECTED = {
     "03_identifiability_and_equivalent_designs.ipynb",
     "04_reuse_exported_functions.ipynb",
     "05_physical_equivalence.ipynb",
+    "06_full_car.ipynb",
     "07_rig_and_fmu.ipynb",
 }
 

@@ -1,9 +1,36 @@
-"""The full car on the road: its roads, its CVODES simulation and its ride (model.md section 9).
+"""The full car: its roads, its CVODES simulation, its ride and its identification (model.md section 9).
 
 :mod:`.roads` gives the four corners' road inputs (the rear wheels delayed by
 the wheelbase over the speed; left and right tracks equal, shifted in phase or
 independent), :mod:`.simulate` integrates :func:`airspring.physics.full_car.build_full_car`
-over such a road with CVODES, :mod:`.ride` measures the ride. The rest of the
-package (the identification of the full car) lives in the other modules of this
-package. Nothing is imported here: ``from airspring.car.roads import car_road``.
+over such a road with CVODES, :mod:`.ride` measures the ride; :mod:`.problem`
+reads a full-car problem file (``model = "full_car"``), :mod:`.transcription`
+and :mod:`.identification` fit the front and rear air springs together, and
+:mod:`.pipeline` is what ``airspring identify problems/full_car.toml`` runs.
+
+The names below are imported when first used, so ``import airspring.car`` stays light.
 """
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_NAMES = {
+    "car_road": "roads",
+    "CarRoad": "roads",
+    "simulate_full_car": "simulate",
+    "full_car_ride": "ride",
+    "is_full_car_problem": "problem",
+    "load_full_car_problem": "problem",
+    "identify_full_car": "identification",
+    "run_full_car_problem": "pipeline",
+}
+
+__all__ = sorted(_NAMES)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _NAMES:
+        return getattr(importlib.import_module(f"airspring.car.{_NAMES[name]}"), name)
+    raise AttributeError(f"module 'airspring.car' has no attribute {name!r}")

@@ -148,6 +148,36 @@ def main(argv: Sequence[str] | None = None, *, prog: str = "python -m airspring.
     return guarded("airspring.identify", arguments.debug, lambda guard: _main(arguments, guard))
 
 
+#: Options of a quarter-car identification that a rig or full-car problem does not take.
+_QUARTER_CAR_OPTIONS = ("starts", "resume", "identifiability", "bound_costs", "equivalent")
+
+
+def _other_kind(problem_file: str | None, arguments: argparse.Namespace):
+    """The runner of a rig problem (a top-level ``[rig]`` table) or a full-car problem,
+    or None for a quarter-car problem. Either refuses the quarter car's own options."""
+    if problem_file is None:
+        return None
+    from airspring.car.problem import is_full_car_problem
+    from airspring.errors import ProblemError
+    from airspring.problem.schema import load_toml
+    from airspring.rig import is_rig_problem
+
+    document = load_toml(problem_file, error=ProblemError)
+    if is_rig_problem(document):
+        from airspring.rig import run_rig_problem as runner
+        kind = "a rig problem"
+    elif is_full_car_problem(document):
+        from airspring.car.pipeline import run_full_car_problem as runner
+        kind = "a full-car problem"
+    else:
+        return None
+    given = [name for name in _QUARTER_CAR_OPTIONS if getattr(arguments, name, None) not in (None, False, [], 0)]
+    if given:
+        raise ProblemError(f"{problem_file} is {kind}: the option(s) "
+                           f"{', '.join('--' + n.replace('_', '-') for n in given)} apply to quarter-car problems only")
+    return runner
+
+
 def _main(arguments: argparse.Namespace, guard: Guard) -> int:
     from airspring.analysis.equivalent import parse_request
     from airspring.pipeline import RunOptions, check_options
@@ -155,6 +185,10 @@ def _main(arguments: argparse.Namespace, guard: Guard) -> int:
 
     requests = [parse_request(text) for text in arguments.equivalent]
     problem_file, starts, seed = _resumed(arguments)
+    other = _other_kind(problem_file, arguments)
+    if other is not None:
+        requested = arguments.out if arguments.out is not None else _default_folder()
+        return other(problem_file, output_folder(requested, guard), quiet=arguments.quiet)
     problem = load_problem(problem_file)
     options = RunOptions(
         starts=starts,

@@ -12,7 +12,7 @@
 
 Exit codes are :mod:`airspring.pipeline`'s: 0 success, 2 bad input,
 ``EXIT_NOT_CONVERGED`` when Ipopt did not converge (the result is then
-written, marked ``"converged": false``, without intervals).
+written, marked ``"success": false`` (and ``"converged"``), without intervals).
 """
 
 from __future__ import annotations
@@ -115,6 +115,7 @@ def rig_document(problem: RigProblem, transcription: RigTranscription, solution:
         "source": problem.source,
         "title": problem.title,
         "air_spring": settings.air_spring,
+        "success": solution.success,  # the name every result.json of airspring uses
         "converged": solution.success,
         "status": solution.status,
         "iterations": solution.nit,

@@ -1993,6 +1993,7 @@ NOTEBOOKS = {
     "03_identifiability_and_equivalent_designs.ipynb": FAMILY,
     "04_reuse_exported_functions.ipynb": REUSE,
     "05_physical_equivalence.ipynb": PHYSICAL,
+    "06_full_car.ipynb": _cells("cells_full_car.py"),
     "07_rig_and_fmu.ipynb": _cells("cells_rig_and_fmu.py"),
 }
 

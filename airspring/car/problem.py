@@ -1,0 +1,352 @@
+"""The full car's identification problem: read and check ``problems/full_car.toml``.
+
+A full-car problem (issue 12, model.md section 9) identifies the air springs of
+the front and the rear axle together (left equals right: 6 design parameters
+per air axle, 12 with both), so that the air car's body heave, pitch and roll
+match the passive car's of the same vehicle (Table 2, kept whole) on every
+road. It is told from a quarter-car problem by its top-level key
+``model = "full_car"`` (:func:`is_full_car_problem`).
+
+The file's tables: ``[vehicle]`` (the Table 2 file), ``[air_spring]`` (the
+constants and the model of each axle), ``[design.front.*]`` and
+``[design.rear.*]`` (the Table 1 box and the start, as a quarter-car problem's
+``[design.*]``), ``[track]`` (the speed and the right track's phase every road
+entry gets unless it gives its own), ``[[roads]]`` and ``[[checks]]`` (road
+tables as :func:`airspring.car.roads.car_road` reads them, plus ``weight`` for
+a fitted road), ``[outputs]`` (the weight of heave, pitch and roll), and the
+quarter car's ``[mesh]``, ``[smoothing]``, ``[solver]``, ``[validation]`` and
+``[limits]`` (:mod:`airspring.settings`).
+
+Output weights: an output whose weight is not given gets, on every road, the
+inverse of the passive car's mean square of that output on that road, so the
+objective is the sum over roads and outputs of the squared NRMSE and heave (m),
+pitch and roll (rad) count alike.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from airspring.errors import AirspringError, ProblemError
+from airspring.problem.data import data_path
+from airspring.problem.loader import _design_parameter_section, _resolve
+from airspring.problem.parameter_sets import load_air_spring_constants, load_vehicle
+from airspring.problem.problem import SCALINGS, DesignSpace, check_road_names
+from airspring.problem.schema import Field, Section, display_path, load_toml, validate
+from airspring.registry import DESIGN_PARAMETERS, FULL_CAR_AXLES
+from airspring.settings import (
+    LimitSettings,
+    MeshSettings,
+    SmoothingSettings,
+    SolverSettings,
+    ValidationSettings,
+    coerce,
+    from_table,
+    section,
+)
+
+__all__ = [
+    "FullCarProblem",
+    "CarRoadCase",
+    "OUTPUTS",
+    "FULL_CAR_SECTION",
+    "is_full_car_problem",
+    "load_full_car_problem",
+]
+
+#: The body outputs fitted, in this order (states of both cars).
+OUTPUTS = ("body_heave", "body_pitch", "body_roll")
+#: An output whose passive mean square on a road is below this share of the largest
+#: output's (relative to its own scale: 1e-12 of m^2 or rad^2) is not excited there.
+_NOT_EXCITED = 1e-12
+_AIR_MODELS = ("gensys", "polytropic", "passive")
+_PERIODIC = ("sine", "square", "sawtooth")
+_SETTINGS = {"mesh": MeshSettings, "smoothing": SmoothingSettings, "solver": SolverSettings,
+             "validation": ValidationSettings, "limits": LimitSettings}
+
+
+def is_full_car_problem(document: Any) -> bool:
+    """Whether a parsed problem file is a full-car problem (its top-level ``model = "full_car"``)."""
+    return isinstance(document, Mapping) and document.get("model") == "full_car"
+
+
+@dataclass(frozen=True, eq=False)
+class CarRoadCase:
+    """One fitted road of the full car: the road of the four corners and its weight ``w_r``."""
+
+    name: str
+    road: Any
+    weight: float = 1.0
+
+
+@dataclass(frozen=True, eq=False)
+class FullCarProblem:
+    """A full-car identification problem (module notes).
+
+    Attributes
+    ----------
+    vehicle : Vehicle
+        The full car (``models/article_vehicle.toml``, Table 2, whole).
+    constants : mapping
+        The air spring's constants (model.md section 2).
+    suspensions : mapping
+        ``{"front": ..., "rear": ...}``, each ``"gensys"``, ``"polytropic"`` or
+        ``"passive"`` (that axle keeps its Table 2 spring and damper).
+    designs : mapping
+        A :class:`~airspring.problem.problem.DesignSpace` per air axle.
+    roads, checks : tuple
+        Fitted :class:`CarRoadCase` and checked roads (:class:`airspring.car.roads.CarRoad`).
+    output_weights : mapping
+        Weight of each of :data:`OUTPUTS`; None: the inverse of the passive car's
+        mean square of that output on each road.
+    """
+
+    vehicle: Any
+    constants: Mapping[str, float]
+    suspensions: Mapping[str, str]
+    designs: Mapping[str, DesignSpace]
+    roads: tuple[CarRoadCase, ...]
+    horizon: float = 4.0
+    checks: tuple[Any, ...] = ()
+    output_weights: Mapping[str, float | None] = field(default_factory=lambda: dict.fromkeys(OUTPUTS))
+    mesh: MeshSettings = field(default_factory=MeshSettings)
+    smoothing: SmoothingSettings = field(default_factory=SmoothingSettings)
+    solver: SolverSettings = field(default_factory=SolverSettings)
+    validation: ValidationSettings = field(default_factory=ValidationSettings)
+    limits: LimitSettings = field(default_factory=LimitSettings)
+    source: str = "<full-car problem>"
+    title: str = ""
+
+    def __post_init__(self) -> None:
+        for name, cls in _SETTINGS.items():
+            object.__setattr__(self, name, coerce(cls, getattr(self, name), source=self.source, error=ProblemError))
+        for axle in FULL_CAR_AXLES:
+            kind = self.suspensions.get(axle)
+            if kind not in _AIR_MODELS:
+                raise ProblemError(f"air_spring.{axle} in {self.source} must be one of "
+                                   f"{', '.join(map(repr, _AIR_MODELS))}; got {kind!r}")
+        if not self.air_axles:
+            raise ProblemError(f"air_spring in {self.source}: at least one axle must have an air spring "
+                               f"(front and rear are both 'passive': nothing to identify)")
+        missing = [a for a in self.air_axles if a not in self.designs]
+        if missing:
+            raise ProblemError(f"design in {self.source}: no design space for the {' and '.join(missing)} axle")
+        if not self.roads:
+            raise ProblemError(f"[[roads]] in {self.source}: at least one road is needed")
+        check_road_names([(f"roads[{i}].name", c.name) for i, c in enumerate(self.roads)]
+                         + [(f"checks[{i}].name", getattr(r, "name", None)) for i, r in enumerate(self.checks)],
+                         self.source)
+        if not (math.isfinite(self.horizon) and self.horizon > 0):
+            raise ProblemError(f"horizon in {self.source} must be a finite number > 0 s; got {self.horizon}")
+        eps = self.smoothing.eps
+        if any(b > a for a, b in zip(eps, eps[1:])):
+            raise ProblemError(f"smoothing.eps in {self.source} must not increase; got {list(eps)}")
+        unknown = [k for k in self.output_weights if k not in OUTPUTS]
+        if unknown:
+            raise ProblemError(f"outputs in {self.source}: unknown output {unknown[0]!r}; valid: {', '.join(OUTPUTS)}")
+
+    @property
+    def air_axles(self) -> tuple[str, ...]:
+        """The axles whose design is identified, front first."""
+        return tuple(a for a in FULL_CAR_AXLES if self.suspensions[a] != "passive")
+
+    @property
+    def design_names(self) -> tuple[str, ...]:
+        """``initial_pressure_front, ..., pipe_diameter_rear``: the NLP's design, in order."""
+        return tuple(f"{n}_{a}" for a in self.air_axles for n in DESIGN_PARAMETERS)
+
+    @property
+    def eps_schedule(self) -> tuple[float, ...]:
+        return self.smoothing.eps
+
+    @property
+    def initial_designs(self) -> dict[str, dict[str, float]]:
+        """The problem's own start, per air axle."""
+        return {a: dict(self.designs[a].initial) for a in self.air_axles}
+
+    @property
+    def wheelbase(self) -> float:
+        return float(self.vehicle.front_axle_distance + self.vehicle.rear_axle_distance)
+
+    def with_options(self, **changes: Any) -> FullCarProblem:
+        """A copy with some fields replaced; a settings group given as a mapping changes only its keys."""
+        if "eps_schedule" in changes:
+            changes["smoothing"] = {"eps": tuple(changes.pop("eps_schedule"))}
+        for name in _SETTINGS:
+            value = changes.get(name)
+            if isinstance(value, Mapping):
+                changes[name] = replace(getattr(self, name), **{k: tuple(v) if isinstance(v, list) else v
+                                                                 for k, v in value.items()})
+        return replace(self, **changes)
+
+
+# -- the file's schema ---------------------------------------------------------
+
+
+def _design_section(axle: str) -> Section:
+    return Section(axle, f"The {axle} axle's air spring (both corners): bounds and initial guess, Table 1 by default.",
+                   (), tuple(_design_parameter_section(n) for n in DESIGN_PARAMETERS))
+
+
+FULL_CAR_SECTION = Section(
+    "problem",
+    "A full-car identification problem (problems/full_car.toml).",
+    (
+        Field("model", "", "Marks the file as a full-car problem.", kind=str, choices=("full_car",)),
+        Field("title", "", "One line saying what the problem is.", kind=str, default=""),
+        Field("horizon", "s", "Duration of every road.", default=4.0, minimum=0.0, maximum=3600.0,
+              exclusive_minimum=True),
+    ),
+    (
+        Section("vehicle", "The full car whose passive body response is the target.", (
+            Field("file", "", "Built-in vehicle name or a path relative to the problem file.", kind=str,
+                  default="article_vehicle"),
+        )),
+        Section("air_spring", "The air spring of each axle and its constants.", (
+            Field("constants", "", "Built-in constants name or a path relative to the problem file.", kind=str,
+                  default="air_spring_constants"),
+            Field("front", "", "The front axle's suspension in the air car.", kind=str, default="gensys",
+                  choices=_AIR_MODELS),
+            Field("rear", "", "The rear axle's suspension in the air car.", kind=str, default="gensys",
+                  choices=_AIR_MODELS),
+        )),
+        Section("design", "The design of each air axle (left equals right).", (
+            Field("scaling", "", "Map of each box onto [0, 1] in the NLP.", kind=str, default="log", choices=SCALINGS),
+        ), tuple(_design_section(a) for a in FULL_CAR_AXLES)),
+        Section("track", "Road settings the [[roads]] and [[checks]] entries get unless they give their own "
+                "(right and right_phase: periodic roads only).", (
+            Field("speed", "m/s", "Driving speed: the rear wheels see the front road (l_1 + l_2) / speed later.",
+                  default=None, minimum=0.0, maximum=100.0, exclusive_minimum=True),
+            Field("right", "", "The right track: equal to the left (no roll) or shifted by right_phase.", kind=str,
+                  default=None, choices=("equal", "phase")),
+            Field("right_phase", "degrees", "Phase of the right track ahead of the left (with right = 'phase').",
+                  default=None, minimum=-360.0, maximum=360.0),
+        )),
+        Section("outputs", "Weight of each body output in the objective (absent: inverse passive mean square).", tuple(
+            Field(name, "1/m^2" if name == "body_heave" else "1/rad^2",
+                  f"Weight of {name.replace('_', ' ')}; absent: 1 / its passive mean square on each road.",
+                  default=None, minimum=0.0, maximum=1e12) for name in OUTPUTS)),
+        *(section(cls, name) for name, cls in _SETTINGS.items()),
+    ),
+)
+
+#: Keys of a ``[[roads]]`` entry that are the fit's, not the road's.
+_CASE_KEYS = ("weight",)
+
+
+def _defaults_for(spec: Mapping[str, Any], defaults: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``[track]`` settings an entry takes: the speed always, the right track for a periodic road
+    that does not say how its right track is made."""
+    taken = {k: v for k, v in defaults.items() if k == "speed"}
+    if spec.get("kind") in _PERIODIC and "right" not in spec and "right_phase" not in spec:
+        taken.update({k: v for k, v in defaults.items() if k in ("right", "right_phase")})
+        if taken.get("right") != "phase":
+            taken.pop("right_phase", None)
+    return taken
+
+
+def _roads(entries: Any, key: str, defaults: Mapping[str, Any], wheelbase: float, source: str,
+           *, fitted: bool) -> list[Any]:
+    from airspring.car.roads import car_road
+
+    if entries is None:
+        return []
+    if not isinstance(entries, list) or not all(isinstance(e, Mapping) for e in entries):
+        raise ProblemError(f"{key} in {source} must be an array of tables ([[{key}]]); got {type(entries).__name__}")
+    result = []
+    for index, entry in enumerate(entries):
+        where = f"{key}[{index}] in {source}"
+        weight = 1.0
+        if "weight" in entry:
+            if not fitted:
+                raise ProblemError(f"unknown key 'weight' in [[{key}]] entry {index} of {source}: checks are not fitted")
+            weight = entry["weight"]
+            if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not 0 <= weight <= 1e6:
+                raise ProblemError(f"{key}[{index}].weight in {source} must be a number within [0, 1e+06]; "
+                                   f"got {weight!r}")
+        spec = {k: v for k, v in entry.items() if k not in _CASE_KEYS}
+        spec = {**_defaults_for(spec, defaults), **spec}
+        try:
+            road = car_road(spec, wheelbase=wheelbase, where=where)
+        except AirspringError as error:
+            raise ProblemError(str(error)) from error
+        result.append(CarRoadCase(road.name, road, float(weight)) if fitted else road)
+    return result
+
+
+def _design_space(table: Mapping[str, Any], axle: str, scaling: str, source: str) -> DesignSpace:
+    from airspring.problem.parameter_sets import UNITS
+
+    lower, upper, initial = {}, {}, {}
+    for name in DESIGN_PARAMETERS:
+        entry = table[name]
+        low, high = entry["lower"], entry["upper"]
+        if not low < high:
+            raise ProblemError(f"design.{axle}.{name} in {source}: lower bound {low:g} must be below upper bound "
+                               f"{high:g} {UNITS[name]}")
+        guess = math.sqrt(low * high) if entry["initial"] is None else entry["initial"]
+        if not low <= guess <= high:
+            raise ProblemError(f"design.{axle}.{name}.initial in {source} must be within [{low:g}, {high:g}] "
+                               f"{UNITS[name]}; got {guess:g}")
+        lower[name], upper[name], initial[name] = low, high, guess
+    return DesignSpace(lower, upper, initial, scaling=scaling)
+
+
+def load_full_car_problem(path: str | Path | None = None) -> FullCarProblem:
+    """Load and validate a full-car problem file; None gives ``problems/full_car.toml``.
+
+    Every error names the file, the key, what is allowed and the value given.
+    Before anything is built the NLP's size is estimated and a problem that
+    would need more than ``limits.max_memory`` is refused
+    (:func:`airspring.car.transcription.check_full_car_size`).
+    """
+    file = data_path("problems", "full_car") if path is None else Path(path)
+    source = display_path(file)
+    raw = load_toml(file, error=ProblemError)
+    if not is_full_car_problem(raw):
+        raise ProblemError(f"model in {source} must be 'full_car' for a full-car problem; got {raw.get('model')!r}")
+    base = file.parent
+    roads_raw, checks_raw = raw.pop("roads", None), raw.pop("checks", None)
+    values = validate(raw, FULL_CAR_SECTION, source=source, error=ProblemError)
+    try:
+        vehicle = load_vehicle(_resolve(values["vehicle"]["file"], "models", base))
+    except AirspringError as error:
+        raise ProblemError(f"vehicle.file = {values['vehicle']['file']!r} in {source}: {error}") from error
+    try:
+        constants = load_air_spring_constants(_resolve(values["air_spring"]["constants"], "models", base))
+    except AirspringError as error:
+        raise ProblemError(f"air_spring.constants = {values['air_spring']['constants']!r} in {source}: {error}") from error
+    if roads_raw is None or (isinstance(roads_raw, list) and not roads_raw):
+        raise ProblemError(f"missing [[roads]] in {source}: at least one road must be fitted")
+    defaults = {k: v for k, v in values["track"].items() if v is not None}
+    wheelbase = float(vehicle.front_axle_distance + vehicle.rear_axle_distance)
+    roads = _roads(roads_raw, "roads", defaults, wheelbase, source, fitted=True)
+    checks = _roads(checks_raw, "checks", defaults, wheelbase, source, fitted=False)
+    suspensions = {a: values["air_spring"][a] for a in FULL_CAR_AXLES}
+    designs = {a: _design_space(values["design"][a], a, values["design"]["scaling"], source)
+               for a in FULL_CAR_AXLES if suspensions[a] != "passive"}
+    problem = FullCarProblem(
+        vehicle=vehicle,
+        constants=constants,
+        suspensions=suspensions,
+        designs=designs,
+        roads=tuple(roads),
+        horizon=values["horizon"],
+        checks=tuple(checks),
+        output_weights=dict(values["outputs"]),
+        source=source,
+        title=values["title"],
+        **{name: from_table(cls, values[name]) for name, cls in _SETTINGS.items()},
+    )
+    sample_step = problem.validation.sample_step
+    if problem.horizon < 2 * sample_step:
+        raise ProblemError(f"horizon in {source} must be at least 2 validation.sample_step = {2 * sample_step:g} s; "
+                           f"got {problem.horizon!r}")
+    from airspring.car.transcription import check_full_car_size
+
+    check_full_car_size(problem)
+    return problem
