@@ -422,3 +422,22 @@ def test_duration_gives_a_millisecond_grid_and_initial_state_is_used():
     trajectory = simulate(model, PASSIVE, Sine(), duration=0.05, initial_state=[0.01, 0.0, 0.0, 0.0])
     assert_allclose(trajectory.time, np.arange(51) * 1e-3, rtol=0, atol=1e-15)
     assert trajectory["body_displacement"][0] == 0.01
+
+
+def test_tabulated_random_road_leaves_the_response_unchanged(monkeypatch):
+    """The ISO 8608 check road is read from a cubic spline by the integrator; with the
+    spline switched off (its 200 cosines at every call) the body moves by < 1e-9 m
+    (measured 5e-11 m; the spline is off by 1.1e-10 m in height)."""
+    from airspring.analysis.simulation import RoadShape, simulate
+    from airspring.physics.gensys import build_air_quarter_car
+    from airspring.problem.loader import load_problem
+
+    problem = load_problem()
+    road = problem.checks[0]
+    model = build_air_quarter_car(problem.constants)
+    values = {**problem.vehicle_parameters, **VECTOR_A}
+    times = np.arange(0.0, 5.0 + 5e-4, 1e-3)
+    tabulated = simulate(model, values, road, times=times)["body_displacement"]
+    monkeypatch.setattr(RoadShape, "tabulate", lambda self, times: None)
+    summed = simulate(model, values, road, times=times)["body_displacement"]
+    assert np.max(np.abs(tabulated - summed)) < 1e-9

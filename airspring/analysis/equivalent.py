@@ -577,7 +577,10 @@ def response_check(
             raise ProblemError(f"response_check: the equivalent design was not found ({design.message})")
         design = design.design
     step = problem.validation.sample_step
-    options = tolerances or problem.validation.tolerances
+    # At least 1e-10 / 1e-12: an equivalent design's response equals the optimum's to ~1e-9 m,
+    # below what the validation's tolerances (sized for its 0.5 mm gap check) resolve.
+    options = tolerances or {"reltol": min(problem.validation.reltol, 1e-10),
+                             "abstol": min(problem.validation.abstol, 1e-12)}
     times = sample_grid(problem.horizon, step)
     model = build_air_quarter_car(problem.constants, smoothing="exact")
     vehicle = problem.vehicle_parameters

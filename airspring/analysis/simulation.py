@@ -34,7 +34,7 @@ import numpy as np
 from airspring.errors import ParameterError, SolveError
 from airspring.physics.model import Model
 
-__all__ = ["Trajectory", "simulate", "simulator_function", "RoadShape", "DEFAULT_TOLERANCES"]
+__all__ = ["Trajectory", "simulate", "simulator_function", "RoadShape", "DEFAULT_TOLERANCES", "remember_road_samples"]
 
 #: CVODES options: tight tolerances, and room for the steps a 20 s road needs
 #: between two output times at them (the default 10000 is not enough).
@@ -87,7 +87,26 @@ class RoadShape:
     shape (frequency, phase, rise time) and takes its amplitude and offset as
     inputs, since it is linear in both: ``z = offset + amplitude z_1`` with
     ``z_1`` the same road of unit amplitude. Any other road is fixed.
+
+    An ISO 8608 road sums hundreds of cosines; evaluated at every right-hand-side
+    call of the integrator they cost more than the car. :meth:`tabulate` replaces
+    them, over the span simulated, by a cubic B-spline through the road's exact
+    displacement at knots ``h`` apart, ``h <= 1 / (TABLE_POINTS_PER_PERIOD f_max)``
+    (``f_max`` its fastest cosine; the output grid itself when it is uniform and
+    that fine), and the rate by the spline's derivative: the interpolation
+    error of a cosine is about ``(5/384) (2 pi f h)^4`` of its amplitude
+    (``h^3`` for the rate). On the article's check road (10 Hz, 20 s) the largest
+    errors, measured on a grid twenty times finer, are 1.1e-10 m on the
+    displacement (of 0.045 m) and 3.4e-7 m/s on the rate (of 0.44 m/s); the
+    body response moves by less than 1e-6 mm. The outputs on the grid keep the
+    exact road.
     """
+
+    #: Knots per period of an ISO 8608 road's fastest cosine in :meth:`tabulate` (the
+    #: interpolation errors quoted above are for 100).
+    TABLE_POINTS_PER_PERIOD = 100
+    #: Most knots of a table (an hour at 10 Hz is 3.6 million); a longer run keeps the cosines.
+    TABLE_MAX_KNOTS = 4_000_000
 
     def __init__(self, road: Any | None) -> None:
         self.sine = road is None or getattr(road, "kind", None) == "sine"
@@ -103,6 +122,17 @@ class RoadShape:
         self.road = road
         self.symbols = {n: ca.SX.sym(n) for n in self.names}
         self.step_limit = None if self.sine else self.unit.integration_step_limit
+        self.table: ca.Function | None = None
+
+    def tabulate(self, times: np.ndarray) -> None:
+        """Evaluate an ISO 8608 road by a cubic spline over the span of ``times`` (class notes);
+        other roads keep their expressions."""
+        if self.sine or getattr(self.road, "kind", None) != "iso8608" or not self.road.highest_frequency:
+            return
+        grid = np.asarray(times, dtype=float)
+        knots = (grid[-1] - grid[0]) * self.TABLE_POINTS_PER_PERIOD * float(self.road.highest_frequency)
+        if knots <= self.TABLE_MAX_KNOTS:  # a longer run keeps the cosines (a table would not fit in memory)
+            self.table = _road_table(self.road, grid)
 
     def values(self) -> dict[str, float]:
         """The road's own values of the inputs (a sine of ``road=None`` has none)."""
@@ -119,6 +149,8 @@ class RoadShape:
         if self.sine:
             angle = _TWO_PI * r["frequency"] * t + r["phase"]
             return r["offset"] + r["amplitude"] * ca.sin(angle), r["amplitude"] * _TWO_PI * r["frequency"] * ca.cos(angle)
+        if self.table is not None:
+            return self._scaled(r, *self.table(t))
         return self._scaled(r, *self.unit.symbolic(t, piece=k if self.unit.exact else None))
 
     def on_grid(self, r: Mapping[str, Any], times: np.ndarray) -> tuple[Any, Any]:
@@ -126,10 +158,7 @@ class RoadShape:
         if self.sine:
             angle = _TWO_PI * r["frequency"] * ca.DM(times).T + r["phase"]
             return r["offset"] + r["amplitude"] * ca.sin(angle), r["amplitude"] * _TWO_PI * r["frequency"] * ca.cos(angle)
-        z = np.asarray(self.unit.displacement(times), dtype=float)
-        v = np.asarray(self.unit.rate(times), dtype=float)
-        z[-1] = float(self.unit.displacement(times[-1], side="left"))
-        v[-1] = float(self.unit.rate(times[-1], side="left"))
+        z, v = _road_on_grid(self.unit, np.asarray(times, dtype=float))
         return self._scaled(r, ca.DM(z).T, ca.DM(v).T)
 
     def pieces(self, t0: float, t1: float) -> tuple:
@@ -140,6 +169,81 @@ class RoadShape:
         if self.sine:
             return {}
         return {float(j.time): self._scaled({"offset": 0.0, **r}, 0.0, float(j.size))[1] for j in self.unit.jumps(t0, t1)}
+
+
+#: The last few roads tabulated or sampled (:func:`_road_table`, :func:`_road_on_grid`): an
+#: ISO 8608 road costs 0.2 s per 20,000 samples, and a check simulates it with three cars.
+_ROAD_CACHE: dict[tuple, Any] = {}
+_ROAD_CACHE_SIZE = 8
+
+
+def _cached(key: tuple, compute: Any) -> Any:
+    try:
+        if key in _ROAD_CACHE:
+            return _ROAD_CACHE[key]
+    except TypeError:  # a road that cannot be hashed (array fields): not cached
+        return compute()
+    value = _ROAD_CACHE[key] = compute()
+    while len(_ROAD_CACHE) > _ROAD_CACHE_SIZE:
+        try:
+            _ROAD_CACHE.pop(next(iter(_ROAD_CACHE)), None)
+        except (RuntimeError, StopIteration):  # another thread changed it meanwhile
+            break
+    return value
+
+
+def _road_table(road: Any, grid: np.ndarray) -> ca.Function:
+    """``t -> (z, v)`` of an ISO 8608 road: a cubic B-spline through its exact displacement over
+    the span of ``grid`` and that spline's derivative (:class:`RoadShape` notes). The knots are
+    the grid itself when it is uniform and fine enough (its values are then those of the
+    outputs, sampled once), else a uniform grid of the step the notes give."""
+    step = 1.0 / (RoadShape.TABLE_POINTS_PER_PERIOD * float(road.highest_frequency))
+    t0, t1 = float(grid[0]), float(grid[-1])
+
+    def compute() -> ca.Function:
+        spacing = np.diff(grid)
+        margin = 10  # knots beyond each end: CVODES steps past an output time
+        if grid.size > 3 and spacing[0] <= step and np.ptp(spacing) <= 1e-9 * spacing[0]:
+            h = float(spacing[0])
+            before, after = t0 - h * np.arange(margin, 0, -1), t1 + h * np.arange(1, margin + 1)
+            inside = _road_on_grid(road, grid)[0].copy()
+            inside[-1] = float(road.displacement(t1))  # a continuous road: the left limit is the value
+            knots = np.concatenate([before, grid, after])
+            values = np.concatenate([road.displacement(before), inside, road.displacement(after)])
+        else:
+            knots = np.arange(t0 - margin * step, t1 + (margin + 0.5) * step, step)
+            values = road.displacement(knots)
+        spline = ca.interpolant("road_table_z", "bspline", [knots], np.asarray(values, dtype=float))
+        tau = ca.SX.sym("t")
+        z = spline(tau)
+        return ca.Function("road_table", [tau], [z, ca.jacobian(z, tau)])
+
+    return _cached(("table", road, grid.size, hash(grid.tobytes())), compute)
+
+
+def remember_road_samples(road: Any, times: np.ndarray, displacement: np.ndarray, rate: np.ndarray) -> None:
+    """Keep an ISO 8608 road's samples on ``times`` (a :class:`Trajectory`'s ``road_displacement``
+    and ``road_rate`` on that grid) for the next simulator on the same grid, so that a process
+    that received a simulation from another does not sample the road again."""
+    grid = np.asarray(times, dtype=float)
+    if getattr(road, "kind", None) == "iso8608" and displacement.shape == rate.shape == grid.shape:
+        _cached(("grid", road, grid.size, hash(grid.tobytes())),
+                lambda: (np.array(displacement, dtype=float), np.array(rate, dtype=float)))
+
+
+def _road_on_grid(road: Any, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The road's displacement and rate at ``times``, the left limits at the last time."""
+
+    def compute() -> tuple[np.ndarray, np.ndarray]:
+        z = np.asarray(road.displacement(times), dtype=float)
+        v = np.asarray(road.rate(times), dtype=float)
+        z[-1] = float(road.displacement(times[-1], side="left"))
+        v[-1] = float(road.rate(times[-1], side="left"))
+        return z, v
+
+    if getattr(road, "kind", None) != "iso8608":
+        return compute()
+    return _cached(("grid", road, times.size, hash(times.tobytes())), compute)
 
 
 def simulator_function(
@@ -166,6 +270,7 @@ def simulator_function(
     grid = np.asarray(times, dtype=float)
     defaults = defaults or {}
     shape = RoadShape(road)
+    shape.tabulate(grid)
     options = {**DEFAULT_TOLERANCES, **(tolerances or {})}
     if shape.step_limit and "max_step_size" not in options:
         options["max_step_size"] = shape.step_limit

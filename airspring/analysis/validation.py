@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from airspring.analysis.simulation import Trajectory, simulate
+from airspring.analysis.simulation import Trajectory, remember_road_samples, simulate
 from airspring.errors import AirspringError
 from airspring.fit.identification import IdentificationResult
 from airspring.numerics import sample_grid, trapezoid_mean_square
@@ -201,6 +201,11 @@ def validate_result(
     def car(task: tuple[str, str, str | None]) -> str:
         return f"air ({task[1]} model)" if task[2] is None else f"air ({task[2]}, {task[1]} model)"
 
+    if references is not None:  # the road samples the helper computed: not sampled again here
+        for name, road, _ in _roads(problem):
+            known = references.get(name)
+            if isinstance(known, Trajectory) and known.time.shape == times.shape:
+                remember_road_samples(road, times, known.road_displacement, known.road_rate)
     remote = {task: executor.submit(air_simulation, problem, result.design, task[0], task[1], final_eps, task[2])
               for task in tasks[1::2]} if executor is not None else {}
     for task in tasks:

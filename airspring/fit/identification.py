@@ -170,10 +170,20 @@ def continuation(problem: Problem) -> tuple[Stage, ...]:
     return (*plan, Stage("final", final, widths))
 
 
+#: Ipopt options of every identification beside the problem's settings. ``fast_step_computation``:
+#: MUMPS's solution of the KKT system is taken without computing its residual (and so without
+#: iterative refinement): on the article's case 17 iterations instead of 18 and the solve 0.77
+#: times as long, the same optimum and active bounds (docs/performance.md). Convergence is
+#: still judged on the NLP's own residuals, so an inaccurate step costs iterations, not accuracy.
+IDENTIFICATION_IPOPT_OPTIONS: dict[str, Any] = {"fast_step_computation": "yes"}
+
+
 def ipopt_options(problem: Problem, transcription: Transcription) -> dict[str, Any]:
-    """Ipopt's options for a transcription: the problem's, the objective scaled by its reference."""
+    """Ipopt's options for a transcription: the problem's, the objective scaled by its reference,
+    and :data:`IDENTIFICATION_IPOPT_OPTIONS`."""
     return {
         **problem.solver.ipopt_options(),
+        **IDENTIFICATION_IPOPT_OPTIONS,
         "obj_scaling_factor": 1.0 / max(transcription.reference, 1e-12),
         "print_level": 0,
         "sb": "yes",
