@@ -385,6 +385,13 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
         report.identifiability = _after_fit(report, "identifiability", lambda: identifiability_report(result))
         if report.identifiability is not None:
             report.document["identifiability_report"] = report.identifiability.to_dict()
+    if result.success and any(case.target is not None for case in problem.roads):
+        from airspring.analysis.car_uncertainty import measured_fit_uncertainty
+
+        intervals = _after_fit(report, "confidence intervals", lambda: measured_fit_uncertainty(result))
+        if intervals is not None:
+            result.diagnostics["uncertainty"] = intervals  # the summary prints it from there
+            report.document["uncertainty"] = intervals
     if result.success:
         from airspring.analysis.bound_costs import bound_costs
 

@@ -13,7 +13,6 @@ from reference import INTERIOR_DESIGN as TRUTH
 
 from airspring.analysis.car_uncertainty import _road_sensitivities, measured_fit_uncertainty
 from airspring.analysis.simulation import simulate
-from airspring.fit.identification import identify
 from airspring.physics.gensys import RESPONSE_COEFFICIENTS, build_air_quarter_car, coefficients
 from airspring.problem.loader import load_problem
 from airspring.problem.problem import MeasuredTarget, RoadCase
@@ -64,11 +63,18 @@ def test_no_measured_road_means_no_intervals(article):
 
 @pytest.mark.slow
 def test_noisy_fit_gets_the_noise_and_intervals_around_the_truth(article):
+    """Through the pipeline, as `airspring identify` runs it: result.json and the summary hold the intervals."""
+    from airspring.output.text import summary_text
+    from airspring.pipeline import run
+
     problem = article.with_options(roads=_cases(article, NOISE), horizon=HORIZON, checks=(),
                                    mesh={"smooth_intervals_per_second": 0.0, "intervals_per_second": 60.0})
-    result = identify(problem)
+    outcome = run(problem)
+    result = outcome.result
     assert result.success, result.message
-    report = measured_fit_uncertainty(result)
+    report = outcome.document["uncertainty"]
+    summary = summary_text(result, outcome.checks)
+    assert "Measured roads (sine, square): noise" in summary and "95 % intervals" in summary
     assert report["computed"] and report["roads"] == ["sine", "square"]
     coefficients_report = report["coefficients"]
     # 2002 samples: the estimate's spread is ~1.6 %, plus the mesh's error (~1e-5 m)

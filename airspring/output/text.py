@@ -133,6 +133,30 @@ def _objective_term_lines(result: IdentificationResult) -> list[str]:
     return lines
 
 
+def _uncertainty_lines(result: IdentificationResult) -> list[str]:
+    """A fit to measured roads: the noise level and the coefficients' 95 % intervals."""
+    report = result.diagnostics.get("uncertainty")
+    if not report:
+        return []
+    if not report.get("computed"):
+        return ["", f"Confidence intervals NOT computed: {report.get('reason')}."]
+    coefficients = report["coefficients"]
+    level = coefficients["level"] * 100
+    lines = ["", f"Measured roads ({', '.join(report['roads'])}): noise {coefficients['noise_std'] * 1e3:.3g} mm "
+             f"(from the residuals); {level:g} % intervals (Gauss-Newton covariance, Student t):"]
+    for name, entry in coefficients["parameters"].items():
+        if entry["lower"] is None:
+            lines.append(f"  {name:5s} = {entry['value']:.6g} {unit(name)}: not determined by the data")
+        else:
+            half = (entry["upper"] - entry["lower"]) / 2
+            lines.append(f"  {name:5s} = {entry['value']:.6g} {unit(name)} +- {half:.3g} "
+                         f"({half / abs(entry['value']) * 100:.2g} %)")
+    if report["design_free_directions"]:
+        lines.append(f"  the design: {len(report['design_free_directions'])} direction(s) the data do not see "
+                     f"(rank {report['design_rank']} of 6)")
+    return lines
+
+
 def summary_text(result: IdentificationResult, checks: Sequence[RoadValidation]) -> str:
     """The table the command line prints after the solve."""
     problem = result.problem
@@ -183,6 +207,7 @@ def summary_text(result: IdentificationResult, checks: Sequence[RoadValidation])
                           if c.failure is None else "INTEGRATOR FAILED (see below)")
             lines.append(f"{c.name:10s} {'(check road, not fitted)':>30s} | {integrator}")
     lines += _objective_term_lines(result)
+    lines += _uncertainty_lines(result)
     lines.append("")
     lines += _physics_lines(result, checks)
     for c in checks:

@@ -308,7 +308,37 @@ hold at most 4 MiB and nest tables and arrays at most 32 deep; a CSV at most
 the solve's peak memory are estimated (`airspring.problem.size`); a problem
 whose estimate exceeds `limits.max_memory` is refused with the estimate
 (`problems/paper.toml`: 68,006 variables, 479,940 nonzeros, about 350 MB).
+
+## Other kinds of problem
+
+`airspring identify` also runs two other kinds of problem file.
+
+### Full-car problems (`model = "full_car"`)
+
+The front and rear air springs of the whole car (docs/model.md section 9),
+identified together (`problems/full_car.toml`; `airspring.car.problem`):
+
+{_full_car_markdown()}
+
+### Rig problems (a `[rig]` table)
+
+The air spring alone, fitted to rig records of deflection and force
+(`problems/rig_example.toml`; `airspring.rig.problem`; docs/rig.md):
+
+{_rig_markdown()}
 """
+
+
+def _full_car_markdown() -> str:
+    from airspring.car.problem import FULL_CAR_SECTION
+
+    return render_markdown(FULL_CAR_SECTION)
+
+
+def _rig_markdown() -> str:
+    from airspring.rig.problem import RECORD_SECTION, RIG_PROBLEM_SECTION
+
+    return "\n\n".join([render_markdown(RIG_PROBLEM_SECTION), render_markdown(RECORD_SECTION, prefix="records[]")])
 
 
 def _resolve(value: str, kind: str, base: Path) -> Path:
