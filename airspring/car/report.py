@@ -163,8 +163,26 @@ def summary_lines(result: Any, checks: Sequence[Any], document: dict[str, Any]) 
     for corner, load in document.get("static_load", {}).items():
         lines.append(f"static load {corner}: carries {load['carried_force']:.0f} N of {load['corner_weight']:.0f} N "
                      f"(ratio {load['ratio']:.3f})")
+    lines += _ride_lines(document.get("roads", []))
+    modes = document.get("passive_modes") or []
+    if modes:
+        lines.append("passive car's modes (linearised at rest): " + ", ".join(
+            f"{m['motion']} {m['frequency_hz']:.3g} Hz (zeta {m['damping_ratio']:.3f})" for m in modes))
     for failure in document.get("failures", []):
         lines.append(f"FAILED: {failure}")
+    return lines
+
+
+def _ride_lines(roads: Sequence[dict[str, Any]]) -> list[str]:
+    """One line per fitted road: the passive and the air car's W_k-weighted heave acceleration."""
+    lines = []
+    for entry in roads:
+        try:
+            passive, air = (entry["ride"][c]["body"]["weighted_rms_heave_acceleration"] for c in ("passive", "air"))
+        except (KeyError, TypeError):
+            continue
+        lines.append(f"ride {entry['name']}: W_k-weighted RMS heave acceleration, passive {passive:.3f} m/s^2, "
+                     f"air {air:.3f} m/s^2")
     return lines
 
 
