@@ -62,6 +62,7 @@ def test_the_problem_file(problem):
         assert problem.designs[axle].lower["initial_pressure"] == 1e5
         assert problem.designs[axle].upper["pipe_diameter"] == 0.025
     assert problem.solver.tol == 1e-7 and problem.solver.hessian == "gauss-newton"
+    assert problem.horizon == 4.0 and problem.seed_problem is None
 
 
 @pytest.mark.parametrize("old, new, words", [
@@ -132,24 +133,61 @@ def _cvodes_objective(problem, designs, smoothing):
 @pytest.mark.slow
 def test_objective_at_the_quarter_car_seed_matches_cvodes(short):
     """The NLP's objective at its start (the quarter car's design on both axles, marched) against
-    CVODES's of the smooth air car: within 2e-4 relative (2.3e-5 measured); the start is feasible to 1e-9."""
+    CVODES's of the smooth air car: within 1e-3 relative (6.7e-4 measured on the file's 40/s and 20/s mesh,
+    2.3e-5 on 50/s and 30/s); the start is feasible to 1e-9."""
     from airspring.car.identification import full_car_models, seed_designs
-    from airspring.car.transcription import FullCarTranscription
+    from airspring.car.transcription import FullCarTranscription, estimate_full_car_size
 
-    passive, air = full_car_models(short)
-    transcription = FullCarTranscription(short, intervals_per_second=short.mesh.intervals_per_second,
-                                         passive_model=passive, air_model=air)
     designs = seed_designs(short, QUARTER_CAR_DESIGN)
-    start = transcription.start(designs, eps=1e-3)
-    from airspring.car.transcription import estimate_full_car_size
+    cvodes = _cvodes_objective(short, designs, "smooth")
+    objectives = {}
+    for parametrisation, carried in (("coefficients", 8), ("design", 12)):
+        passive, air = full_car_models(short, parametrisation=parametrisation)
+        transcription = FullCarTranscription(short, intervals_per_second=short.mesh.intervals_per_second,
+                                             passive_model=passive, air_model=air)
+        assert len(transcription.carried_names) == carried
+        start = transcription.start(designs, eps=1e-3)
+        # counted from the meshes alone: exact
+        estimate = estimate_full_car_size(short, parametrisation=parametrisation)
+        assert (estimate["variables"], estimate["constraints"]) == (transcription.n_x_nlp, transcription.n_g)
+        assert start["residual"] < 1e-9
+        assert transcription.infeasibility(start["x0"], start["p"]) < 1e-9
+        objectives[parametrisation] = float(transcription.terms(start["x0"], start["p"]).full().sum())
+        assert transcription.reference == pytest.approx(9.0, rel=1e-12)  # 3 roads x 3 outputs, each weight 1/MS
+        assert objectives[parametrisation] == pytest.approx(cvodes, rel=1e-3)
+    # the same NLP in two parametrisations: the same march, the same objective to rounding
+    assert objectives["coefficients"] == pytest.approx(objectives["design"], rel=1e-9)
 
-    estimate = estimate_full_car_size(short)  # counted from the meshes alone: exact
-    assert (estimate["variables"], estimate["constraints"]) == (transcription.n_x_nlp, transcription.n_g)
-    assert start["residual"] < 1e-9
-    assert transcription.infeasibility(start["x0"], start["p"]) < 1e-9
-    collocated = float(transcription.terms(start["x0"], start["p"]).full().sum())
-    assert transcription.reference == pytest.approx(9.0, rel=1e-12)  # 3 roads x 3 outputs, each weight 1/MS
-    assert collocated == pytest.approx(_cvodes_objective(short, designs, "smooth"), rel=2e-4)
+
+def test_the_coefficient_parametrisation_is_the_same_car():
+    """``build_full_car(parametrisation="coefficients")`` at a design's four coefficients per axle
+    (:func:`airspring.physics.gensys.coefficients`) has the design car's right-hand side, to 1e-12."""
+    from airspring.physics.full_car import build_full_car, full_car_parameters
+    from airspring.physics.gensys import coefficients
+    from airspring.problem.parameter_sets import load_vehicle
+
+    vehicle = load_vehicle()
+    rear = {**QUARTER_CAR_DESIGN, "initial_pressure": 4.1e5, "pipe_length": 2.5}
+    designs = {"front": QUARTER_CAR_DESIGN, "rear": rear}
+    rng = np.random.default_rng(12)
+    state, inputs = rng.normal(scale=0.05, size=22), rng.normal(scale=0.05, size=8)
+    rates = {}
+    for parametrisation in ("design", "coefficients"):
+        model = build_full_car(front="gensys", rear="gensys", smoothing="smooth", parametrisation=parametrisation)
+        values = full_car_parameters(vehicle, front="gensys", rear="gensys", designs=designs,
+                                     parametrisation=parametrisation)
+        rates[parametrisation] = np.array(model.rhs(state, inputs, model.parameter_vector(values))).ravel()
+        if parametrisation == "coefficients":
+            assert model.parameters[-8:] == ("C_z1_front", "C_z2_front", "M_front", "b_z_front",
+                                             "C_z1_rear", "C_z2_rear", "M_rear", "b_z_rear")
+            assert values["M_rear"] == pytest.approx(coefficients(rear)["M"], rel=1e-15)
+            assert model.units["C_z1_front"] == "N/m" and model.units["b_z_rear"] == model.units["b_z_front"]
+    assert np.allclose(rates["coefficients"], rates["design"], rtol=1e-12, atol=1e-12)
+    assert np.max(np.abs(rates["design"])) > 1.0  # not a trivial state
+    from airspring.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="parametrisation must be one of design, coefficients; got 'unit'"):
+        build_full_car(front="gensys", parametrisation="unit")
 
 
 @pytest.fixture(scope="module")
@@ -231,8 +269,55 @@ def test_the_pipeline_refuses_a_bad_file(tmp_path):
     assert EXIT_NOT_CONVERGED == 1
 
 
+def test_a_missing_quarter_car_seed_file_is_refused(tmp_path):
+    path = _variant(tmp_path, 'quarter_car = ""', 'quarter_car = "no_such_problem"')
+    with pytest.raises(ProblemError) as error:
+        load_full_car_problem(path)
+    for word in ("start.quarter_car", "'no_such_problem'", "variant.toml", "no such problem file"):
+        assert word in str(error.value), (word, str(error.value))
+
+
+@pytest.mark.slow
+def test_the_quarter_car_seed_starts_both_axles(tmp_path):
+    """``[start] quarter_car``: the quarter car is identified first (its own solve, timed in
+    ``timing["seed"]``) and its design, the same as ``airspring.identify`` finds, starts both axles."""
+    import airspring
+    from airspring.car.identification import identify_full_car
+
+    quarter = tmp_path / "quarter.toml"
+    quarter.write_text(data_path("problems", "paper").read_text().replace("horizon = 20.0", "horizon = 2.0", 1))
+    path = _variant(tmp_path, 'quarter_car = ""', 'quarter_car = "quarter.toml"')
+    path.write_text(path.read_text().replace("horizon = 4.0", "horizon = 0.5", 1))
+    problem = load_full_car_problem(path)
+    assert problem.seed_problem == quarter
+    reference = airspring.identify(airspring.load_problem(quarter))
+    assert reference.success
+    result = identify_full_car(problem)
+    assert result.success, result.message
+    record = result.diagnostics["quarter_car"]
+    assert record["success"] and record["iterations"] == reference.nit
+    assert result.diagnostics["seeded"] and result.timing["seed"] == pytest.approx(record["seconds"])
+    for axle in ("front", "rear"):
+        for name, value in reference.design.items():
+            assert result.diagnostics["initial_designs"][axle][name] == pytest.approx(value, rel=1e-9), (axle, name)
+    # an explicit seed wins over the file's
+    seeded = identify_full_car(problem.with_options(solver={"max_iter": 1, "exact_retry": False}), QUARTER_CAR_DESIGN)
+    assert seeded.diagnostics["quarter_car"] == {} and seeded.timing["seed"] == 0.0
+
+
 def test_size_estimate_is_under_the_memory_aim(problem):
     from airspring.car.transcription import estimate_full_car_size
 
     estimate = estimate_full_car_size(problem)
     assert 0 < estimate["memory"] < 4e9 and np.isfinite(estimate["nonzeros"])
+
+
+def test_article_horizon_file_is_the_benchmark_case():
+    """problems/full_car_article.toml: the article's 20 s, seeded by the quarter car, exact Hessian,
+    the quarter car's mesh (docs/full_car.md: 7.8 times the quarter car, 0.24 mm gap)."""
+    problem = load_full_car_problem(data_path("problems", "full_car_article"))
+    assert problem.horizon == 20.0
+    assert problem.seed_problem is not None and problem.seed_problem.name == "paper.toml"
+    assert problem.solver.hessian == "exact" and problem.mesh.intervals_per_second == 40.0
+    short = load_full_car_problem(PROBLEM_FILE)
+    assert [case.road for case in problem.roads] == [case.road for case in short.roads]

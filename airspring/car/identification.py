@@ -12,7 +12,10 @@ so.
 
 A seed (:func:`identify_full_car`'s ``seed``) replaces the problem's own start:
 a quarter-car design for both axles, a design per axle, or a quarter-car
-:class:`~airspring.fit.identification.IdentificationResult`.
+:class:`~airspring.fit.identification.IdentificationResult`. Without one, a
+problem with ``[start] quarter_car`` identifies that quarter car first and
+starts both axles from its design (:func:`quarter_car_seed`; its wall time is
+the result's ``timing["seed"]``), which halves the full car's iterations.
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ from airspring.physics.gensys import coefficients
 from airspring.physics.model import Model
 from airspring.registry import DESIGN_PARAMETERS
 
-__all__ = ["identify_full_car", "FullCarResult", "CarRoadFit", "full_car_models", "seed_designs"]
+__all__ = ["identify_full_car", "FullCarResult", "CarRoadFit", "full_car_models", "seed_designs", "quarter_car_seed"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,13 +92,19 @@ class FullCarResult:
         return {f"{n}_{a}": v for a, d in self.designs.items() for n, v in d.items()}
 
 
-def full_car_models(problem: FullCarProblem) -> tuple[Model, Model]:
-    """The passive car (exact: its target is marched, never smoothed) and the smooth air car the NLP collocates."""
+def full_car_models(problem: FullCarProblem, *, parametrisation: str = "design") -> tuple[Model, Model]:
+    """The passive car (exact: its target is marched, never smoothed) and the smooth air car the NLP collocates.
+
+    ``parametrisation="coefficients"`` builds a GENSYS axle in its four response coefficients
+    (:func:`airspring.physics.full_car.build_full_car`), as :func:`identify_full_car` collocates it;
+    the default, in the design, takes :func:`airspring.car.transcription.air_parameters`' values.
+    """
     from airspring.physics.full_car import build_full_car
 
     passive = build_full_car(problem.vehicle, smoothing="exact")
     air = build_full_car(problem.vehicle, front=problem.suspensions["front"], rear=problem.suspensions["rear"],
-                         constants=problem.constants, smoothing="smooth", eps=problem.eps_schedule[-1])
+                         constants=problem.constants, smoothing="smooth", eps=problem.eps_schedule[-1],
+                         parametrisation=parametrisation)
     return passive, air
 
 
@@ -130,6 +139,22 @@ def seed_designs(problem: FullCarProblem, seed: Any) -> dict[str, dict[str, floa
     return result
 
 
+def quarter_car_seed(problem: FullCarProblem) -> tuple[dict[str, dict[str, float]] | None, dict[str, Any]]:
+    """The quarter-car identification of ``problem.seed_problem`` (``[start] quarter_car``): its design on
+    every air axle, or None (no seed problem, or its solve did not converge: the ``[design]`` guesses
+    start then), and what happened (``source``, ``success``, ``message``, ``seconds``, ``iterations``)."""
+    if problem.seed_problem is None:
+        return None, {}
+    from airspring.fit.identification import identify
+    from airspring.problem.loader import load_problem
+
+    tick = time.perf_counter()
+    result = identify(load_problem(problem.seed_problem))
+    record = {"source": result.problem.source, "success": bool(result.success), "message": result.message,
+              "seconds": time.perf_counter() - tick, "iterations": int(result.nit)}
+    return (seed_designs(problem, result.design) if result.success else None), record
+
+
 def _plan(problem: FullCarProblem) -> tuple[Stage, ...]:
     widths = tuple(float(e) for e in problem.eps_schedule)
     final, coarse = float(problem.mesh.intervals_per_second), float(problem.mesh.coarse_intervals_per_second)
@@ -145,9 +170,10 @@ def _attempts(problem: FullCarProblem) -> tuple[str, ...]:
 
 
 def _solver(problem: FullCarProblem, transcription: FullCarTranscription, progress: _Progress, hessian: str,
-            warm: bool) -> Any:
+            warm: bool, extra: Mapping[str, Any]) -> Any:
     chosen = problem if hessian == problem.solver.hessian else problem.with_options(solver={"hessian": hessian})
     options = solver_options(chosen, transcription, iteration_callback=progress)
+    options["ipopt"].update(extra)
     settings = problem.solver
     if settings.hessian == "gauss-newton" and settings.exact_retry:
         budget = max(min(settings.gauss_newton_max_iter, settings.max_iter // 2), 1)
@@ -158,7 +184,8 @@ def _solver(problem: FullCarProblem, transcription: FullCarTranscription, progre
 
 
 def identify_full_car(problem: FullCarProblem, seed: Any = None, *,
-                      printer: Callable[[str], None] | None = None) -> FullCarResult:
+                      printer: Callable[[str], None] | None = None, parametrisation: str = "coefficients",
+                      ipopt_options: Mapping[str, Any] | None = None) -> FullCarResult:
     """Identify the air springs of the front and rear axles together (module notes).
 
     Parameters
@@ -168,11 +195,23 @@ def identify_full_car(problem: FullCarProblem, seed: Any = None, *,
         The start (:func:`seed_designs`); None: the problem's own.
     printer : callable, optional
         Receives one line per Ipopt iteration.
+    parametrisation : {"coefficients", "design"}
+        What the NLP carries per interval for a GENSYS axle: its four response
+        coefficients (8 numbers for two axles, tied to the design at the first
+        interval, as the quarter car), or its six scaled design coordinates.
+    ipopt_options : mapping, optional
+        Further Ipopt options, over the problem's (e.g. ``mumps_mem_percent``,
+        ``mu_init``), for experiments (``benchmarks/full_car_bench.py``).
     """
-    clock = {"build": 0.0, "march": 0.0, "solve": 0.0}
+    clock = {"seed": 0.0, "build": 0.0, "march": 0.0, "solve": 0.0}
+    quarter = {}
+    if seed is None and problem.seed_problem is not None:
+        seed, quarter = quarter_car_seed(problem)
+        clock["seed"] = quarter["seconds"]
     tick = time.perf_counter()
-    designs = seed_designs(problem, seed)
-    cars = full_car_models(problem)
+    designs = initial = seed_designs(problem, seed)
+    cars = full_car_models(problem, parametrisation=parametrisation)
+    extra = dict(ipopt_options or {})
     clock["build"] += time.perf_counter() - tick
     stages, records, infeasibility, solution = [], [], [], None
     planned = sum(len(s.widths) for s in _plan(problem))
@@ -198,7 +237,7 @@ def identify_full_car(problem: FullCarProblem, seed: Any = None, *,
                 tick = time.perf_counter()
                 key = (hessian, index > 0)
                 if key not in solvers:
-                    solvers[key] = _solver(problem, transcription, progress, hessian, index > 0)
+                    solvers[key] = _solver(problem, transcription, progress, hessian, index > 0, extra)
                 clock["build"] += time.perf_counter() - tick
                 tick = time.perf_counter()
                 solution = solvers[key](**point, p=p, **bounds)
@@ -215,12 +254,15 @@ def identify_full_car(problem: FullCarProblem, seed: Any = None, *,
         designs = transcription.design_of(np.array(solution["x"]))[1]
         if not stages[-1]["success"]:
             break
-    return _result(problem, transcription, start, solution, stages, records, infeasibility, clock, planned, seed)
+    start_record = {"seeded": seed is not None, "initial_designs": initial, "quarter_car": quarter}
+    return _result(problem, transcription, start, solution, stages, records, infeasibility, clock, planned,
+                   start_record)
 
 
 def _result(problem: FullCarProblem, transcription: FullCarTranscription, start: dict[str, Any],
             solution: dict[str, Any], stages: list[dict[str, Any]], records: list[dict[str, float]],
-            infeasibility: list[float], clock: dict[str, float], planned: int, seed: Any) -> FullCarResult:
+            infeasibility: list[float], clock: dict[str, float], planned: int,
+            start_record: dict[str, Any]) -> FullCarResult:
     x = np.array(solution["x"]).ravel()
     theta, designs = transcription.design_of(x)
     last = stages[-1]
@@ -256,8 +298,7 @@ def _result(problem: FullCarProblem, transcription: FullCarTranscription, start:
             "n_variables": transcription.n_x_nlp,
             "n_constraints": transcription.n_g,
             "intervals": {d.case.name: d.mesh.n_intervals for d in transcription.roads},
-            "seeded": seed is not None,
-            "initial_designs": seed_designs(problem, seed),
+            **start_record,
             "design_bound_multipliers": dict(zip(names, np.array(solution["lam_x"]).ravel()[: len(names)].tolist())),
         },
     )

@@ -10,7 +10,8 @@ road. It is told from a quarter-car problem by its top-level key
 The file's tables: ``[vehicle]`` (the Table 2 file), ``[air_spring]`` (the
 constants and the model of each axle), ``[design.front.*]`` and
 ``[design.rear.*]`` (the Table 1 box and the start, as a quarter-car problem's
-``[design.*]``), ``[track]`` (the speed and the right track's phase every road
+``[design.*]``), ``[start]`` (a quarter-car problem whose identified design
+starts both axles instead), ``[track]`` (the speed and the right track's phase every road
 entry gets unless it gives its own), ``[[roads]]`` and ``[[checks]]`` (road
 tables as :func:`airspring.car.roads.car_road` reads them, plus ``weight`` for
 a fitted road), ``[outputs]`` (the weight of heave, pitch and roll), and the
@@ -118,6 +119,9 @@ class FullCarProblem:
     solver: SolverSettings = field(default_factory=SolverSettings)
     validation: ValidationSettings = field(default_factory=ValidationSettings)
     limits: LimitSettings = field(default_factory=LimitSettings)
+    #: A quarter-car problem file whose identified design starts both air axles (``[start] quarter_car``);
+    #: None: the ``[design]`` initial guesses.
+    seed_problem: Path | None = None
     source: str = "<full-car problem>"
     title: str = ""
 
@@ -226,6 +230,11 @@ FULL_CAR_SECTION = Section(
             Field("right_phase", "degrees", "Phase of the right track ahead of the left (with right = 'phase').",
                   default=None, minimum=-360.0, maximum=360.0),
         )),
+        Section("start", "Where the identification starts.", (
+            Field("quarter_car", "", "A quarter-car problem (built-in name or a path relative to the problem "
+                  "file) identified first: its design starts both axles (its wall time is the full car's too); "
+                  "empty: the [design] initial guesses.", kind=str, default=""),
+        )),
         Section("outputs", "Weight of each body output in the objective (absent: inverse passive mean square).", tuple(
             Field(name, "1/m^2" if name == "body_heave" else "1/rad^2",
                   f"Weight of {name.replace('_', ' ')}; absent: 1 / its passive mean square on each road.",
@@ -326,6 +335,19 @@ def load_full_car_problem(path: str | Path | None = None) -> FullCarProblem:
     wheelbase = float(vehicle.front_axle_distance + vehicle.rear_axle_distance)
     roads = _roads(roads_raw, "roads", defaults, wheelbase, source, fitted=True)
     checks = _roads(checks_raw, "checks", defaults, wheelbase, source, fitted=False)
+    seed_problem = None
+    if values["start"]["quarter_car"]:
+        given = values["start"]["quarter_car"]
+        advice = ("give a built-in problem name (e.g. 'paper'), a path relative to the problem file, or '' for the "
+                  "[design] initial guesses")
+        try:
+            seed_problem = _resolve(given, "problems", base)
+        except AirspringError as error:
+            raise ProblemError(f"start.quarter_car = {given!r} in {source}: no such problem file ({error}); "
+                               f"{advice}") from error
+        if not seed_problem.is_file():
+            raise ProblemError(f"start.quarter_car = {given!r} in {source}: no such problem file "
+                               f"({display_path(seed_problem)}); {advice}")
     suspensions = {a: values["air_spring"][a] for a in FULL_CAR_AXLES}
     designs = {a: _design_space(values["design"][a], a, values["design"]["scaling"], source)
                for a in FULL_CAR_AXLES if suspensions[a] != "passive"}
@@ -338,6 +360,7 @@ def load_full_car_problem(path: str | Path | None = None) -> FullCarProblem:
         horizon=values["horizon"],
         checks=tuple(checks),
         output_weights=dict(values["outputs"]),
+        seed_problem=seed_problem,
         source=source,
         title=values["title"],
         **{name: from_table(cls, values[name]) for name, cls in _SETTINGS.items()},

@@ -14,14 +14,19 @@ pieces of :mod:`airspring.fit.collocation`:
 * the air car starts from its march at the starting design, so the NLP starts
   feasible (model.md section 7);
 * variables: the design scaled to ``[0, 1]`` in its Table 1 box (log by
-  default), then per road the scaled states at every point and the scaled
-  design carried per interval (tied to its neighbour, and to the design at the
-  first interval), so that the Hessian stays block-local;
+  default), then per road the scaled states at every point and, per interval,
+  each GENSYS axle's four response coefficients ``C_z1, C_z2, M, b_z`` over
+  their starting values (8 for two axles; the air car built with
+  ``parametrisation="coefficients"``, as the quarter car's) or, for a
+  design-parametrised car, the 12 scaled design coordinates: tied to their
+  neighbour, and to the design only at the first interval, so that the Hessian
+  stays block-local. The coefficients cut the KKT system by 4 rows per interval
+  and the iterations from 25 to 21 on the article's roads (docs/full_car.md);
 * objective ``J = sum_r w_r sum_o w_ro (1/T) int (y_o,air - y_o,passive)^2 dt``
   over the outputs ``o`` = heave, pitch, roll, each integrated exactly by the
   Gram matrix (:func:`airspring.fit.transcription.road_mean_square`).
 
-The NLP's parameters are ``[eps, fixed model parameters, state scale, targets]``.
+The NLP's parameters are ``[eps, fixed model parameters, state scale, carried scale, targets]``.
 """
 
 from __future__ import annotations
@@ -46,8 +51,9 @@ from airspring.fit.collocation import (
     road_inputs,
 )
 from airspring.fit.transcription import Transcription, road_mean_square
+from airspring.physics.gensys import coefficient_expressions
 from airspring.physics.model import Model
-from airspring.registry import DESIGN_PARAMETERS
+from airspring.registry import DESIGN_PARAMETERS, RESPONSE_COEFFICIENTS
 from airspring.roads.base import Jump
 
 __all__ = [
@@ -210,11 +216,13 @@ def passive_parameters(problem: Any) -> dict[str, float]:
     return full_car_parameters(problem.vehicle)
 
 
-def air_parameters(problem: Any, designs: Mapping[str, Mapping[str, float]]) -> dict[str, float]:
+def air_parameters(problem: Any, designs: Mapping[str, Mapping[str, float]], *,
+                   parametrisation: str = "design") -> dict[str, float]:
+    """The air car's parameters at ``designs`` (a GENSYS axle's coefficients with ``parametrisation="coefficients"``)."""
     from airspring.physics.full_car import full_car_parameters
 
     return full_car_parameters(problem.vehicle, front=problem.suspensions["front"], rear=problem.suspensions["rear"],
-                               designs=designs)
+                               designs=designs, parametrisation=parametrisation, constants=problem.constants)
 
 
 class FullCarTranscription(Transcription):
@@ -223,7 +231,10 @@ class FullCarTranscription(Transcription):
     Attributes as :class:`airspring.fit.transcription.Transcription`: ``nlp``,
     ``roads`` (:class:`CarRoadData`), ``reference`` (the objective of a zero
     response: the number of fitted road outputs with automatic weights),
-    ``n_theta`` (6 per air axle), ``blocks``.
+    ``n_theta`` (6 per air axle), ``blocks``; ``carried_names`` (what each
+    interval carries: ``<coefficient>_<axle>`` when ``air_model`` is in the
+    coefficient parametrisation, ``<design>_<axle>`` otherwise) and
+    ``coefficient_axles``.
     """
 
     def __init__(self, problem: Any, *, intervals_per_second: float, passive_model: Model, air_model: Model) -> None:
@@ -238,7 +249,14 @@ class FullCarTranscription(Transcription):
         self.degree = degree = problem.mesh.degree
         self.design_names = problem.design_names
         self.n_theta = len(self.design_names)
-        self.fixed_names = tuple(n for n in air_model.parameters if n not in self.design_names)
+        self.coefficient_axles = tuple(
+            a for a in problem.air_axles
+            if problem.suspensions[a] == "gensys" and air_model.settings.get("parametrisation") == "coefficients")
+        carried = [(a, n) for a in problem.air_axles for n in self._own_names(a)]
+        self._carried = tuple(f"{n}_{a}" for a, n in carried)
+        self._coefficient_rows = [i for i, (a, _) in enumerate(carried) if a in self.coefficient_axles]
+        self.fixed_names = tuple(n for n in air_model.parameters if n not in self.carried_names)
+        n_carried = len(self.carried_names)
         n_x = air_model.n_states
         step = interval_function(air_model, self.roads[0].mesh.scheme)
         outputs = [air_model.state_index(o) for o in OUTPUTS]
@@ -247,6 +265,10 @@ class FullCarTranscription(Transcription):
         eps = ca.MX.sym("eps")
         fixed = ca.MX.sym("fixed", len(self.fixed_names))
         scale = ca.MX.sym("scale", n_x)
+        # the carried parameters' scale: a GENSYS axle's coefficients by their starting values, the scaled
+        # design coordinates of a design-parametrised axle by 1
+        carried_scale = ca.MX.sym("carried_scale", n_carried)
+        first = self._carried_of_theta(theta) / carried_scale
         variables, constraints, lower, upper, terms, targets = [theta], [], [ca.DM.zeros(self.n_theta)], \
             [ca.DM.ones(self.n_theta)], [], []
         self.blocks = []
@@ -255,8 +277,8 @@ class FullCarTranscription(Transcription):
             n, label = data.mesh.n_intervals, data.case.name
             start = ca.MX.sym(f"{label}_start", n_x, n)
             points = ca.MX.sym(f"{label}_points", n_x, n * degree)
-            carried = ca.MX.sym(f"{label}_design", self.n_theta, n)
-            p = self._model_parameters(carried, fixed, n)
+            carried = ca.MX.sym(f"{label}_carried", n_carried, n)
+            p = self._model_parameters(carried * ca.repmat(carried_scale, 1, n), fixed, n)
             kicks = ca.DM(n_x, 0)
             if n > 1:  # the full car's jump map, a 4-vector of corner jumps per interval start
                 zeros = ca.DM.zeros(n_x, n - 1)
@@ -264,7 +286,7 @@ class FullCarTranscription(Transcription):
                     / ca.repmat(scale, 1, n - 1)
             residual, continuity = collocation_equations(step, data.mesh, data.inputs, start, points, p, eps, scale, kicks)
             constraints += [ca.vec(residual), ca.vec(continuity), ca.vec(carried[:, 1:] - carried[:, :-1]),
-                            carried[:, 0] - theta]
+                            carried[:, 0] - first]
             variables += [ca.vec(start), ca.vec(points), ca.vec(carried)]
             for o, i in zip(OUTPUTS, outputs):
                 target = ca.MX.sym(f"{label}_{o}_target", degree + 1, n)
@@ -279,7 +301,7 @@ class FullCarTranscription(Transcription):
             lower += [ca.vec(ca.horzcat(ca.DM.zeros(n_x), -free)), -others]
             upper += [ca.vec(ca.horzcat(ca.DM.zeros(n_x), free)), others]
         x, g = ca.vertcat(*variables), ca.vertcat(*constraints)
-        parameters = ca.vertcat(eps, fixed, scale, *[ca.vec(t) for t in targets])
+        parameters = ca.vertcat(eps, fixed, scale, carried_scale, *[ca.vec(t) for t in targets])
         self.nlp = {"x": x, "p": parameters, "f": sum(terms), "g": g}
         self.n_x_nlp, self.n_g = int(x.numel()), int(g.numel())
         self._lower, self._upper = ca.vertcat(*lower), ca.vertcat(*upper)
@@ -287,18 +309,42 @@ class FullCarTranscription(Transcription):
         self.terms = ca.Function("terms", [x, parameters], [ca.vertcat(*terms)])
         self.lbg = self.ubg = np.zeros(self.n_g)
 
-    def _model_parameters(self, carried: Any, fixed: Any, n: int) -> Any:
-        """The air car's parameters per interval (``n_p`` by N), the design from the carried scaled design."""
+    @property
+    def carried_names(self) -> tuple[str, ...]:
+        """The parameters carried per interval, ``<name>_<axle>``: each GENSYS axle's four response
+        coefficients (coefficient parametrisation), or each axle's six scaled design coordinates."""
+        return self._carried
+
+    def _own_names(self, axle: str) -> tuple[str, ...]:
+        """An air axle's carried parameters: GENSYS's four response coefficients in the coefficient
+        parametrisation (the response sees the design only through them), its six design parameters otherwise."""
+        return RESPONSE_COEFFICIENTS if axle in self.coefficient_axles else DESIGN_PARAMETERS
+
+    def _carried_of_theta(self, theta: Any) -> Any:
+        """The carried parameters (unscaled: coefficients, or the scaled design itself) of the scaled design."""
         rows, k = [], 0
-        designs = {}
         for axle in self.problem.air_axles:
-            theta = [carried[k + i, :] for i in range(len(DESIGN_PARAMETERS))]
-            for name, value in self.problem.designs[axle].from_unit(theta).items():
-                designs[f"{name}_{axle}"] = value
+            part = [theta[k + i] for i in range(len(DESIGN_PARAMETERS))]
+            if axle in self.coefficient_axles:
+                values = coefficient_expressions(self.problem.designs[axle].from_unit(part), self.problem.constants)
+                rows += [values[c] for c in RESPONSE_COEFFICIENTS]
+            else:
+                rows += part
             k += len(DESIGN_PARAMETERS)
-        for name in self.air_model.parameters:
-            rows.append(designs[name] if name in designs else ca.repmat(fixed[self.fixed_names.index(name)], 1, n))
         return ca.vertcat(*rows)
+
+    def _model_parameters(self, carried: Any, fixed: Any, n: int) -> Any:
+        """The air car's parameters per interval (``n_p`` by N), from the carried parameters (unscaled)."""
+        values, k = {}, 0
+        for axle in self.problem.air_axles:
+            names = self._own_names(axle)
+            rows = [carried[k + i, :] for i in range(len(names))]
+            if axle not in self.coefficient_axles:
+                rows = list(self.problem.designs[axle].from_unit(rows).values())
+            values.update({f"{name}_{axle}": row for name, row in zip(names, rows)})
+            k += len(names)
+        return ca.vertcat(*[values[name] if name in values else ca.repmat(fixed[self.fixed_names.index(name)], 1, n)
+                            for name in self.air_model.parameters])
 
     # -- the data-dependent numbers -------------------------------------------
 
@@ -312,7 +358,8 @@ class FullCarTranscription(Transcription):
         Returns ``x0``, ``fixed`` (the parameters after ``eps``), ``p``, ``lbx``,
         ``ubx`` and ``residual`` (the largest the marches left).
         """
-        values = air_parameters(self.problem, designs)
+        values = air_parameters(self.problem, designs, parametrisation=self.air_model.settings.get("parametrisation",
+                                                                                                    "design"))
         p = self.air_model.parameter_vector(values)
         marches, residual = [], 0.0
         for data in self.roads:
@@ -323,15 +370,19 @@ class FullCarTranscription(Transcription):
         largest = np.max([np.max(np.abs(t.states), axis=(1, 2)) for _, t in marches], axis=0)
         scale = np.maximum(largest, 1e-3)
         theta = self.theta(designs)
+        carried_scale = np.ones(len(self.carried_names))
+        carried = np.array(self._carried_of_theta(ca.DM(theta)), dtype=float).ravel()
+        carried_scale[self._coefficient_rows] = carried[self._coefficient_rows]
+        carried = carried / carried_scale
         x_start = [theta]
         lower, upper = np.array(self._lower).ravel().copy(), np.array(self._upper).ravel().copy()
         for (initial, trajectory), (offset, n) in zip(marches, self.blocks):
             states = trajectory.states / scale[:, None, None]
             x_start += [states[:, :, 0].T.ravel(), states[:, :, 1:].transpose(1, 2, 0).ravel(),
-                        np.tile(theta, n)]
+                        np.tile(carried, n)]
             lower[offset : offset + len(initial)] = upper[offset : offset + len(initial)] = initial / scale
         targets = [data.target_points[o].T.ravel() for data in self.roads for o in OUTPUTS]
-        fixed = np.concatenate([[values[n] for n in self.fixed_names], scale, *targets])
+        fixed = np.concatenate([[values[n] for n in self.fixed_names], scale, carried_scale, *targets])
         return {"x0": np.concatenate(x_start), "fixed": fixed, "p": np.concatenate([[eps], fixed]), "lbx": lower,
                 "ubx": upper, "residual": float(residual)}
 
@@ -367,20 +418,24 @@ class FullCarTranscription(Transcription):
 # -- size ----------------------------------------------------------------------
 
 
-def estimate_full_car_size(problem: Any) -> dict[str, float]:
+def estimate_full_car_size(problem: Any, *, parametrisation: str = "coefficients") -> dict[str, float]:
     """Variables, constraints and peak memory of the full car's NLP, from the meshes alone.
 
     Memory follows :mod:`airspring.problem.size`'s calibration per Jacobian
     nonzero; the nonzeros are counted from the air car's right-hand side
     (``nnz(df/dx) + nnz(df/dp)`` per point, ``(d + 1)`` per residual row for
-    the polynomial, ``d + 2`` per continuity row).
+    the polynomial, ``d + 2`` per continuity row), for the air car in ``parametrisation``
+    (:func:`~airspring.car.identification.identify_full_car`'s default: the coefficients).
     """
     from airspring.physics.full_car import build_full_car
     from airspring.problem.size import BASE_MEMORY, BYTES_PER_NONZERO, BYTES_PER_SAMPLE
 
     model = build_full_car(front=problem.suspensions["front"], rear=problem.suspensions["rear"],
-                           constants=problem.constants, smoothing="smooth")
+                           constants=problem.constants, smoothing="smooth", parametrisation=parametrisation)
     n_x, degree, n_theta = model.n_states, problem.mesh.degree, len(problem.design_names)
+    # carried per interval: a GENSYS axle's four coefficients (coefficient parametrisation), else its design
+    n_carried = sum(len(RESPONSE_COEFFICIENTS) if problem.suspensions[a] == "gensys" and parametrisation == "coefficients"
+                    else len(DESIGN_PARAMETERS) for a in problem.air_axles)
     jacobian = ca.jacobian(model.xdot, ca.vertcat(model.x, model.p))
     per_point = int(jacobian.nnz()) + n_x * (degree + 1)
     variables = constraints = nonzeros = 0
@@ -389,9 +444,9 @@ def estimate_full_car_size(problem: Any) -> dict[str, float]:
                            smooth_intervals_per_second=problem.mesh.smooth_intervals_per_second,
                            degree=degree, scheme=problem.mesh.scheme, grading=problem.mesh.grading)
         n = mesh.n_intervals
-        variables += n * (n_x * (degree + 1) + n_theta)
-        constraints += n * (n_x * (degree + 1) + n_theta) - n_x
-        nonzeros += n * (degree * per_point + n_x * (degree + 2) + 2 * n_theta)
+        variables += n * (n_x * (degree + 1) + n_carried)
+        constraints += n * (n_x * (degree + 1) + n_carried) - n_x
+        nonzeros += n * (degree * per_point + n_x * (degree + 2) + 2 * n_carried)
     samples = problem.horizon / problem.validation.sample_step + 1
     simulations = 3 * len(problem.roads) + 2 * len(problem.checks)
     memory = BASE_MEMORY + BYTES_PER_NONZERO * nonzeros + BYTES_PER_SAMPLE * samples * simulations * n_x / 6

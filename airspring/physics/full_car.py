@@ -60,7 +60,7 @@ import casadi as ca
 import numpy as np
 
 from airspring.errors import ParameterError
-from airspring.physics.gensys import coefficient_expressions
+from airspring.physics.gensys import coefficient_expressions, coefficients
 from airspring.physics.model import Model, check_smoothing, symbols
 from airspring.physics.polytropic import _checked_constants, air_spring_expressions
 from airspring.physics.quarter_car import tyre_force
@@ -77,12 +77,15 @@ from airspring.registry import (
     FULL_CAR_NONLINEARITIES,
     FULL_CAR_PASSIVE_PARAMETERS,
     FULL_CAR_STATES,
+    RESPONSE_COEFFICIENTS,
+    unit,
     units,
 )
 
 __all__ = [
     "CORNERS",
     "SUSPENSIONS",
+    "PARAMETRISATIONS",
     "MOTIONS",
     "FullCarModel",
     "build_full_car",
@@ -95,6 +98,8 @@ __all__ = [
 
 CORNERS = FULL_CAR_CORNERS
 SUSPENSIONS = ("passive", "gensys", "polytropic")
+#: How a GENSYS axle is parametrised: its six design parameters, or its four response coefficients.
+PARAMETRISATIONS = ("design", "coefficients")
 #: The motions a mode can be dominated by, from the eigenvector's kinetic-energy shares.
 MOTIONS = ("heave", "pitch", "roll", "wheel_hop")
 #: Internal states per air corner, by suspension.
@@ -142,14 +147,33 @@ def _check_suspension(axle: str, kind: str) -> None:
         raise ParameterError(f"{axle} suspension must be one of {', '.join(SUSPENSIONS)}; got {kind!r}")
 
 
-def _parameter_names(front: str, rear: str) -> tuple[str, ...]:
+def _check_parametrisation(parametrisation: str) -> None:
+    if parametrisation not in PARAMETRISATIONS:
+        raise ParameterError(f"parametrisation must be one of {', '.join(PARAMETRISATIONS)}; got {parametrisation!r}")
+
+
+def _own_parameters(kind: str, parametrisation: str) -> tuple[str, ...]:
+    """An air axle's own parameters: GENSYS's four response coefficients in the coefficient
+    parametrisation, the six design parameters otherwise (the polytropic spring always)."""
+    return RESPONSE_COEFFICIENTS if kind == "gensys" and parametrisation == "coefficients" else DESIGN_PARAMETERS
+
+
+def _parameter_names(front: str, rear: str, parametrisation: str = "design") -> tuple[str, ...]:
     kinds = {"front": front, "rear": rear}
     names = [*FULL_CAR_BODY_PARAMETERS]
     names += [f"{n}_{c}" for c in CORNERS for n in FULL_CAR_CORNER_PARAMETERS]
     names += list(FULL_CAR_NONLINEARITIES)
     names += [f"{n}_{c}" for c in CORNERS if kinds[_axle(c)] == "passive" for n in FULL_CAR_PASSIVE_PARAMETERS]
-    names += [f"{n}_{a}" for a in FULL_CAR_AXLES if kinds[a] != "passive" for n in DESIGN_PARAMETERS]
+    names += [f"{n}_{a}" for a in FULL_CAR_AXLES if kinds[a] != "passive" for n in _own_parameters(kinds[a],
+                                                                                                    parametrisation)]
     return tuple(names)
+
+
+def _units(names: tuple[str, ...]) -> dict[str, str]:
+    """Units by name; an axle's response coefficient ``<coefficient>_<axle>`` takes its coefficient's."""
+    per_axle = {f"{c}_{a}": unit(c) for a in FULL_CAR_AXLES for c in RESPONSE_COEFFICIENTS}
+    plain = units(n for n in names if n not in per_axle)
+    return {n: per_axle[n] if n in per_axle else plain[n] for n in names}
 
 
 def build_full_car(
@@ -160,6 +184,7 @@ def build_full_car(
     constants: Mapping[str, float] | None = None,
     smoothing: str = "exact",
     eps: float = 1e-3,
+    parametrisation: str = "design",
 ) -> FullCarModel:
     """Build the seven-degree-of-freedom full car as CasADi symbols (module notes).
 
@@ -178,6 +203,11 @@ def build_full_car(
         The ``v |v|`` and ``|v|^beta sign(v)`` terms exact, or their stand-ins of width ``eps``.
     eps : float
         Smoothing width (m/s).
+    parametrisation : {"design", "coefficients"}
+        A GENSYS axle's parameters: its six design parameters ``<design>_<axle>``, or
+        its four response coefficients ``C_z1_<axle>, C_z2_<axle>, M_<axle>, b_z_<axle>``
+        (the response depends on the design only through them, model.md section 2;
+        :func:`full_car_parameters` computes them). A polytropic axle keeps its design.
 
     Examples
     --------
@@ -188,6 +218,7 @@ def build_full_car(
     _check_suspension("front", front)
     _check_suspension("rear", rear)
     check_smoothing(smoothing, eps)
+    _check_parametrisation(parametrisation)
     kinds = {"front": front, "rear": rear}
     air = front != "passive" or rear != "passive"
     values = _checked_constants(constants) if air else None
@@ -197,7 +228,7 @@ def build_full_car(
         f"{n}_{c}" for c in CORNERS if kinds[_axle(c)] != "passive" for n in _INTERNAL[kinds[_axle(c)]]
     )
     state_names = (*FULL_CAR_STATES, *internal)
-    parameter_names = _parameter_names(front, rear)
+    parameter_names = _parameter_names(front, rear, parametrisation)
     x, xs = symbols(state_names)
     u, us = symbols(FULL_CAR_INPUTS)
     p, ps = symbols(parameter_names)
@@ -222,10 +253,10 @@ def build_full_car(
                 deflection_rate + ps["damper_nonlinearity"] * sgnsq(deflection_rate, used_width)
             )
         else:
-            design = {n: ps[f"{n}_{_axle(corner)}"] for n in DESIGN_PARAMETERS}
+            own = {n: ps[f"{n}_{_axle(corner)}"] for n in _own_parameters(kind, parametrisation)}
             first, second = (xs[f"{n}_{corner}"] for n in _INTERNAL[kind])
             if kind == "gensys":
-                coeff = coefficient_expressions(design, values)
+                coeff = own if parametrisation == "coefficients" else coefficient_expressions(own, values)
                 branch = deflection - first
                 force = coeff["C_z1"] * deflection + coeff["C_z2"] * branch
                 internal_rates[first.name()] = second
@@ -233,7 +264,7 @@ def build_full_car(
                     coeff["C_z2"] * branch - coeff["b_z"] * sgnpow(second, beta, used_width)
                 ) / coeff["M"]
             else:
-                spring = air_spring_expressions(deflection, first, second, design, values, used_width)
+                spring = air_spring_expressions(deflection, first, second, own, values, used_width)
                 force = spring["air_spring_force"]
                 internal_rates[first.name()] = second
                 internal_rates[second.name()] = spring["pipe_air_acceleration"]
@@ -286,7 +317,7 @@ def build_full_car(
         for name in FULL_CAR_CORNER_OUTPUTS:
             outputs[f"{name}_{corner}"] = corner_outputs[corner][name]
     outputs.update(extra_outputs)
-    name = f"full_car_{front}_{rear}"
+    name = f"full_car_{front}_{rear}" + ("_coefficients" if parametrisation == "coefficients" else "")
     names = (*state_names, *FULL_CAR_INPUTS, *parameter_names, *outputs)
     return FullCarModel(
         name=name,
@@ -307,11 +338,12 @@ def build_full_car(
             "eps": float(eps),
             "front": front,
             "rear": rear,
+            "parametrisation": parametrisation,
             "beta": beta,
             "constants": values,
             "vehicle": getattr(vehicle, "source", None),
         },
-        units=units(names),
+        units=_units(names),
     )
 
 
@@ -321,6 +353,8 @@ def full_car_parameters(
     front: str = "passive",
     rear: str = "passive",
     designs: Mapping[str, Mapping[str, float]] | None = None,
+    parametrisation: str = "design",
+    constants: Mapping[str, float] | None = None,
 ) -> dict[str, float]:
     """The parameters of :func:`build_full_car` from a vehicle (and an air design per air axle).
 
@@ -333,6 +367,11 @@ def full_car_parameters(
     designs : mapping, optional
         ``{"front": design, "rear": design}``, each the six design parameters by
         name; needed for each air axle.
+    parametrisation : {"design", "coefficients"}
+        As for :func:`build_full_car`: with "coefficients" a GENSYS axle's four
+        response coefficients of its design (:func:`airspring.physics.gensys.coefficients`).
+    constants : mapping, optional
+        The air-spring constants the coefficients are computed with (built-in when omitted).
 
     Returns
     -------
@@ -341,6 +380,7 @@ def full_car_parameters(
     """
     _check_suspension("front", front)
     _check_suspension("rear", rear)
+    _check_parametrisation(parametrisation)
     kinds = {"front": front, "rear": rear}
     designs = dict(designs or {})
     values: dict[str, float] = {n: float(getattr(vehicle, n)) for n in FULL_CAR_BODY_PARAMETERS}
@@ -360,7 +400,10 @@ def full_car_parameters(
             raise ParameterError(f"design of the {axle} axle is missing {', '.join(missing)}")
         for n in DESIGN_PARAMETERS:
             values[f"{n}_{axle}"] = float(designs[axle][n])
-    names = _parameter_names(front, rear)
+        if kinds[axle] == "gensys" and parametrisation == "coefficients":
+            response = coefficients(designs[axle], constants)
+            values.update({f"{n}_{axle}": response[n] for n in RESPONSE_COEFFICIENTS})
+    names = _parameter_names(front, rear, parametrisation)
     return {n: values[n] for n in names}
 
 
