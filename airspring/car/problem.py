@@ -288,21 +288,7 @@ def _roads(entries: Any, key: str, defaults: Mapping[str, Any], wheelbase: float
 
 
 def _design_space(table: Mapping[str, Any], axle: str, scaling: str, source: str) -> DesignSpace:
-    from airspring.problem.parameter_sets import UNITS
-
-    lower, upper, initial = {}, {}, {}
-    for name in DESIGN_PARAMETERS:
-        entry = table[name]
-        low, high = entry["lower"], entry["upper"]
-        if not low < high:
-            raise ProblemError(f"design.{axle}.{name} in {source}: lower bound {low:g} must be below upper bound "
-                               f"{high:g} {UNITS[name]}")
-        guess = math.sqrt(low * high) if entry["initial"] is None else entry["initial"]
-        if not low <= guess <= high:
-            raise ProblemError(f"design.{axle}.{name}.initial in {source} must be within [{low:g}, {high:g}] "
-                               f"{UNITS[name]}; got {guess:g}")
-        lower[name], upper[name], initial[name] = low, high, guess
-    return DesignSpace(lower, upper, initial, scaling=scaling)
+    return DesignSpace.from_table(table, scaling=scaling, source=source, prefix=f"design.{axle}")
 
 
 def load_full_car_problem(path: str | Path | None = None) -> FullCarProblem:

@@ -533,24 +533,10 @@ def load_problem(path: str | Path | None = None) -> Problem:
     _check_passive(parameters, values["passive"]["overrides"], passive, source)
 
     design = values["design"]
-    lower, upper, initial = {}, {}, {}
-    for name in DESIGN_PARAMETERS:
-        entry = design[name]
-        low, high = entry["lower"], entry["upper"]
-        if not low < high:
-            raise ProblemError(
-                f"design.{name} in {source}: lower bound {low:g} must be below upper bound {high:g} {UNITS[name]}"
-            )
-        guess = math.sqrt(low * high) if entry["initial"] is None else entry["initial"]
-        if not low <= guess <= high:
-            raise ProblemError(
-                f"design.{name}.initial in {source} must be within [{low:g}, {high:g}] {UNITS[name]}; got {guess:g}"
-            )
-        lower[name], upper[name], initial[name] = low, high, guess
     problem = Problem(
         passive_parameters=parameters,
         constants=constants,
-        design=DesignSpace(lower, upper, initial, scaling=design["scaling"]),
+        design=DesignSpace.from_table(design, scaling=design["scaling"], source=source),
         roads=roads,
         horizon=horizon,
         checks=checks,

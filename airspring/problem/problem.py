@@ -175,6 +175,28 @@ class DesignSpace:
         if self.scaling not in SCALINGS:
             raise ProblemError(f"design scaling must be one of {', '.join(SCALINGS)}; got {self.scaling!r}")
 
+    @classmethod
+    def from_table(cls, table: Mapping[str, Any], *, scaling: str, source: str, prefix: str = "design") -> DesignSpace:
+        """The box of a validated ``[design]`` table (``<prefix>.<name>.lower/upper/initial``,
+        an initial guess defaulting to the geometric mean of the bounds), with errors that
+        name the file, the key, the range and the value. Shared by the quarter-car, the
+        full-car (``prefix="design.front"``) and the rig problem files."""
+        from airspring.registry import unit
+
+        lower, upper, initial = {}, {}, {}
+        for name in DESIGN_PARAMETERS:
+            entry = table[name]
+            low, high = entry["lower"], entry["upper"]
+            if not low < high:
+                raise ProblemError(f"{prefix}.{name} in {source}: lower bound {low:g} must be below upper bound "
+                                   f"{high:g} {unit(name)}")
+            guess = math.sqrt(low * high) if entry["initial"] is None else entry["initial"]
+            if not low <= guess <= high:
+                raise ProblemError(f"{prefix}.{name}.initial in {source} must be within [{low:g}, {high:g}] "
+                                   f"{unit(name)}; got {guess:g}")
+            lower[name], upper[name], initial[name] = low, high, guess
+        return cls(lower, upper, initial, scaling=scaling)
+
     def to_unit(self, design: Mapping[str, float]) -> np.ndarray:
         """Design parameters -> scaled coordinates in [0, 1] (log or linear in the box)."""
         low = np.array([self.lower[n] for n in DESIGN_PARAMETERS])

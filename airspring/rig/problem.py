@@ -14,7 +14,6 @@ Every error names the file, the key, the allowed range and the value given
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,10 +22,9 @@ from typing import Any
 from airspring.errors import AirspringError, ProblemError
 from airspring.problem.data import data_path
 from airspring.problem.loader import DESIGN_SECTION
-from airspring.problem.parameter_sets import UNITS, load_air_spring_constants
+from airspring.problem.parameter_sets import load_air_spring_constants
 from airspring.problem.problem import DesignSpace, road_name_problem
 from airspring.problem.schema import Field, Section, display_path, load_toml, validate
-from airspring.registry import DESIGN_PARAMETERS
 from airspring.rig.fit import RigSettings, rig_settings_section
 from airspring.rig.records import RigRecord
 from airspring.settings import from_table
@@ -123,18 +121,7 @@ def load_rig_problem(path: str | Path) -> RigProblem:
     if design["static_load"]:
         raise ProblemError(f"design.static_load in {source} must be false for a rig problem (there is no car to "
                            "carry); got true")
-    lower, upper, initial = {}, {}, {}
-    for name in DESIGN_PARAMETERS:
-        entry = design[name]
-        low, high = entry["lower"], entry["upper"]
-        if not low < high:
-            raise ProblemError(f"design.{name} in {source}: lower bound {low:g} must be below upper bound {high:g} "
-                               f"{UNITS[name]}")
-        guess = math.sqrt(low * high) if entry["initial"] is None else entry["initial"]
-        if not low <= guess <= high:
-            raise ProblemError(f"design.{name}.initial in {source} must be within [{low:g}, {high:g}] {UNITS[name]}; "
-                               f"got {guess:g}")
-        lower[name], upper[name], initial[name] = low, high, guess
+    space = DesignSpace.from_table(design, scaling=design["scaling"], source=source)
     records, names = [], set()
     for index, entry in enumerate(entries):
         where = f"records[{index}]"
@@ -162,5 +149,5 @@ def load_rig_problem(path: str | Path) -> RigProblem:
                                  data[columns[3]] if len(columns) == 4 else None, frequency, spec["weight"], smoothing,
                                  display_path(csv)))
     settings = from_table(RigSettings, values["rig"])
-    return RigProblem(settings, constants, DesignSpace(lower, upper, initial, scaling=design["scaling"]),
+    return RigProblem(settings, constants, space,
                       tuple(records), source, values["title"])
