@@ -97,7 +97,8 @@ def output_combination(weighting: str = "Wk", *, low_pass: bool = True) -> dict[
     part of the acceleration.
     """
     w, _, n2, n1, n0 = weighting_sections(weighting, low_pass=low_pass)[-1]
-    assert n2 == 0.0, "the last section of a weighting has no direct feedthrough"
+    if n2 != 0.0:  # a programming error in weighting_sections, not bad input
+        raise RuntimeError(f"the last section of the {weighting} weighting has a direct feedthrough n2 = {n2:g}")
     first, second = filter_state_names(weighting, low_pass=low_pass)[-2:]
     return {name: value for name, value in ((first, n0 / w**2), (second, n1 / w)) if value != 0.0}
 
