@@ -44,12 +44,11 @@ from airspring.errors import ProblemError, SolveError
 from airspring.fit.collocation import (
     CollocationTrajectory,
     Mesh,
-    collocation_equations,
-    interval_function,
     make_mesh,
     march,
     road_inputs,
 )
+from airspring.fit.constraints import road_constraints
 from airspring.fit.transcription import Transcription, road_mean_square
 from airspring.physics.gensys import coefficient_expressions
 from airspring.physics.model import Model
@@ -258,7 +257,10 @@ class FullCarTranscription(Transcription):
         self.fixed_names = tuple(n for n in air_model.parameters if n not in self.carried_names)
         n_carried = len(self.carried_names)
         n_x = air_model.n_states
-        step = interval_function(air_model, self.roads[0].mesh.scheme)
+        scheme = self.roads[0].mesh.scheme
+        # the collocation constraints with their assembled Jacobian (airspring.fit.constraints), and what
+        # Transcription.exact_hessian needs to write them plainly
+        self.assembled_jacobian, self._collocation = True, []
         outputs = [air_model.state_index(o) for o in OUTPUTS]
 
         theta = ca.MX.sym("theta", self.n_theta)
@@ -279,14 +281,11 @@ class FullCarTranscription(Transcription):
             points = ca.MX.sym(f"{label}_points", n_x, n * degree)
             carried = ca.MX.sym(f"{label}_carried", n_carried, n)
             p = self._model_parameters(carried * ca.repmat(carried_scale, 1, n), fixed, n)
-            kicks = ca.DM(n_x, 0)
-            if n > 1:  # the full car's jump map, a 4-vector of corner jumps per interval start
-                zeros = ca.DM.zeros(n_x, n - 1)
-                kicks = air_model.jump_function.map(n - 1)(zeros, ca.DM(data.jumps[1:].T), p[:, 1:]) \
-                    / ca.repmat(scale, 1, n - 1)
-            residual, continuity = collocation_equations(step, data.mesh, data.inputs, start, points, p, eps, scale, kicks)
-            constraints += [ca.vec(residual), ca.vec(continuity), ca.vec(carried[:, 1:] - carried[:, :-1]),
-                            carried[:, 0] - first]
+            # the full car's jump map takes a 4-vector of corner jumps per interval start
+            road = (air_model, scheme, data.mesh.length, data.inputs, data.jumps.T, f"{label}_collocation")
+            self._collocation.append((road, (start, points, p, eps, scale), len(constraints)))
+            constraints += [road_constraints(*road)(start, points, p, eps, scale),
+                            ca.vec(carried[:, 1:] - carried[:, :-1]), carried[:, 0] - first]
             variables += [ca.vec(start), ca.vec(points), ca.vec(carried)]
             for o, i in zip(OUTPUTS, outputs):
                 target = ca.MX.sym(f"{label}_{o}_target", degree + 1, n)
@@ -300,6 +299,7 @@ class FullCarTranscription(Transcription):
             others = ca.DM.ones(points.numel() + carried.numel()) * ca.inf
             lower += [ca.vec(ca.horzcat(ca.DM.zeros(n_x), -free)), -others]
             upper += [ca.vec(ca.horzcat(ca.DM.zeros(n_x), free)), others]
+        self._constraints = constraints
         x, g = ca.vertcat(*variables), ca.vertcat(*constraints)
         parameters = ca.vertcat(eps, fixed, scale, carried_scale, *[ca.vec(t) for t in targets])
         self.nlp = {"x": x, "p": parameters, "f": sum(terms), "g": g}

@@ -196,6 +196,8 @@ def solver_options(problem: Problem, transcription: Transcription, **extra: Any)
     options: dict[str, Any] = {"ipopt": ipopt_options(problem, transcription), "print_time": False, **extra}
     if problem.solver.hessian == "gauss-newton":
         options["hess_lag"] = transcription.gauss_newton(problem.solver.hessian_regularisation)
+    elif (exact := transcription.exact_hessian()) is not None:
+        options["hess_lag"] = exact
     return options
 
 

@@ -34,14 +34,12 @@ from airspring.errors import ProblemError
 from airspring.fit.collocation import (
     CollocationTrajectory,
     Mesh,
-    collocation_equations,
-    interval_function,
-    jump_kicks,
     make_mesh,
     march,
     march_function,
     road_inputs,
 )
+from airspring.fit.constraints import plain_road_constraints, road_constraints
 from airspring.numerics import trapezoid_weights
 from airspring.physics.comfort_filter import output_combination, with_weighted_acceleration
 from airspring.physics.gensys import coefficient_expressions, static_load_residual
@@ -203,7 +201,8 @@ class Transcription:
         response, which scales the objective for Ipopt.
     """
 
-    def __init__(self, problem: Problem, *, intervals_per_second: float, passive_model: Model, air_model: Model) -> None:
+    def __init__(self, problem: Problem, *, intervals_per_second: float, passive_model: Model, air_model: Model,
+                 assembled_jacobian: bool = True) -> None:
         self.problem = problem
         self.ride_terms = problem.objective.ride_terms
         if "weighted_acceleration" in self.ride_terms:
@@ -225,7 +224,10 @@ class Transcription:
         self.degree = degree = scheme.degree
         self.n_theta = len(DESIGN_PARAMETERS)
         body = air_model.state_index("body_displacement")
-        step = interval_function(air_model, scheme)
+        constraint_builder = road_constraints if assembled_jacobian else plain_road_constraints
+        self.assembled_jacobian = assembled_jacobian
+        # per road: the constraint builder's arguments, the call's and the position among the constraints
+        self._collocation: list[tuple[tuple, tuple, int]] = []
 
         theta = ca.MX.sym("theta", self.n_theta)
         eps = ca.MX.sym("eps")
@@ -252,11 +254,11 @@ class Transcription:
             points = ca.MX.sym(f"{label}_points", n_x, n * degree)
             carried = ca.MX.sym(f"{label}_coefficients", len(self.carried_names), n)
             p = ca.vertcat(carried * ca.repmat(coefficient_scale, 1, n), ca.repmat(vehicle, 1, n))
-            kicks = jump_kicks(air_model, data.mesh, p) / ca.repmat(scale, 1, n - 1)
-            residual, continuity = collocation_equations(step, data.mesh, data.inputs, start, points, p, eps, scale, kicks)
+            road = (air_model, scheme, data.mesh.length, data.inputs, data.mesh.jump_before[None, :],
+                    f"{label}_collocation")
+            self._collocation.append((road, (start, points, p, eps, scale), len(constraints)))
             constraints += [
-                ca.vec(residual),
-                ca.vec(continuity),
+                constraint_builder(*road)(start, points, p, eps, scale),
                 ca.vec(carried[:, 1:] - carried[:, :-1]),
                 carried[:, 0] - design_scaled,
             ]
@@ -288,6 +290,7 @@ class Transcription:
         if problem.static_load:
             sprung_mass = vehicle[VEHICLE_PARAMETERS.index("sprung_mass")]
             constraints.append(static_load_residual(design, problem.constants, sprung_mass))
+        self._constraints = constraints
         x, g = ca.vertcat(*variables), ca.vertcat(*constraints)
         fixed_parameters = ca.vertcat(vehicle, scale, coefficient_scale, *[ca.vec(t) for t in targets],
                                       *[ca.vec(t) for t in term_targets])
@@ -332,6 +335,26 @@ class Transcription:
             hessian = hessian + ca.DM.triplet(rows, rows, [regularisation * self.reference] * self.n_theta,
                                               self.n_x_nlp, self.n_x_nlp)
         return ca.Function("gauss_newton", [x, p, lam_f, lam_g], [ca.triu(lam_f * hessian)],
+                           ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+
+    def exact_hessian(self) -> ca.Function | None:
+        """The exact Hessian of the Lagrangian for Ipopt's ``hess_lag``, or None to let CasADi make it.
+
+        With the assembled Jacobian (:mod:`airspring.fit.constraints`) the constraints
+        are calls to Functions whose derivative is the assembled Jacobian; CasADi's
+        own Hessian through it is 1.6 times as costly per evaluation as through the
+        plain expression (4 s horizon, exact Hessian). So the Hessian is made here
+        from the same constraints written plainly: the same second derivatives.
+        """
+        if not self.assembled_jacobian:
+            return None
+        constraints = list(self._constraints)
+        for road, call, position in self._collocation:
+            constraints[position] = plain_road_constraints(*road)(*call)
+        x, p = self.nlp["x"], self.nlp["p"]
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
+        lagrangian = lam_f * self.nlp["f"] + ca.dot(lam_g, ca.vertcat(*constraints))
+        return ca.Function("exact_hessian", [x, p, lam_f, lam_g], [ca.triu(ca.hessian(lagrangian, x)[0])],
                            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
 
     # -- the data-dependent numbers -------------------------------------------

@@ -1,0 +1,139 @@
+"""The assembled Jacobian of the collocation constraints (airspring.fit.constraints).
+
+The reference is CasADi's own automatic differentiation of the same equations
+written plainly (``plain_road_constraints``), a second method. Both are exact
+derivatives evaluated in a different order, so they agree to rounding: the
+tolerance is 1e-12 relative to the largest entry.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from airspring.fit.collocation import make_mesh, road_inputs
+from airspring.fit.constraints import plain_road_constraints, road_constraints
+from airspring.physics.full_car import build_full_car, full_car_parameters
+from airspring.physics.gensys import build_air_quarter_car, coefficient_expressions
+from airspring.physics.polytropic import build_polytropic_quarter_car
+from airspring.problem.loader import load_problem
+from airspring.problem.parameter_sets import load_vehicle
+from airspring.roads import Square
+
+PAPER = Path(__file__).resolve().parents[1] / "problems" / "paper.toml"
+
+RELATIVE = 1e-12
+
+
+def _square_mesh(model, degree: int = 4, horizon: float = 1.5, intervals_per_second: float = 12.0):
+    """A square road with jumps inside the horizon, so the jump map's columns are exercised."""
+    road = Square()  # the article's: 0.1 m, 1 Hz
+    mesh = make_mesh(road, horizon, intervals_per_second=intervals_per_second, degree=degree)
+    return mesh, road_inputs(road, mesh)
+
+
+def _nominal(model) -> np.ndarray:
+    """The article's starting design and vehicle, as the model's parameter vector."""
+    problem = load_problem(PAPER)
+    values = {**problem.vehicle_parameters, **problem.design.initial}
+    values.update(coefficient_expressions(problem.design.initial, problem.constants))
+    return model.parameter_vector({name: float(values[name]) for name in model.parameters})
+
+
+def _random_arguments(function: ca.Function, nominal: np.ndarray, seed: int) -> list[np.ndarray]:
+    """Scaled states of a few millimetres, parameters within 5 % of ``nominal`` per interval, scales in [1, 2]."""
+    rng = np.random.default_rng(seed)
+    start = 0.01 * rng.standard_normal(function.size_in(0))
+    points = 0.01 * rng.standard_normal(function.size_in(1))
+    n = function.size_in(2)[1]
+    parameters = nominal[:, None] * (1.0 + 0.05 * rng.standard_normal((nominal.size, n)))
+    return [start, points, parameters, np.array(1e-2), 1.0 + rng.random(function.size_in(4)[0])]
+
+
+def _jacobians(functions: list[ca.Function], arguments: list[np.ndarray]) -> list[ca.DM]:
+    symbols = [ca.MX.sym(f"a{i}", *functions[0].size_in(i)) for i in range(functions[0].n_in())]
+    unknowns = ca.vertcat(*[ca.vec(s) for s in symbols])
+    return [ca.Function("jacobian", symbols, [ca.jacobian(f(*symbols), unknowns)])(*arguments) for f in functions]
+
+
+def _assert_same(assembled: ca.DM, plain: ca.DM) -> None:
+    assert assembled.sparsity() == plain.sparsity()
+    difference = np.abs(np.array(assembled.nonzeros()) - np.array(plain.nonzeros()))
+    assert difference.max() <= RELATIVE * np.abs(np.array(plain.nonzeros())).max()
+
+
+@pytest.mark.parametrize("degree", [3, 4])
+@pytest.mark.parametrize("spring", ["gensys", "polytropic"])
+def test_quarter_car_jacobian_equals_automatic_differentiation(spring: str, degree: int) -> None:
+    if spring == "gensys":
+        model = build_air_quarter_car(smoothing="smooth", parametrisation="coefficients")
+    else:
+        model = build_polytropic_quarter_car(smoothing="smooth")
+    mesh, inputs = _square_mesh(model, degree)
+    assert np.count_nonzero(mesh.jump_before) >= 2  # the road jumps inside the horizon
+    jumps = mesh.jump_before[None, :]
+    assembled = road_constraints(model, mesh.scheme, mesh.length, inputs, jumps)
+    plain = plain_road_constraints(model, mesh.scheme, mesh.length, inputs, jumps)
+    arguments = _random_arguments(plain, _nominal(model), seed=degree)
+    assert float(ca.mmax(ca.fabs(assembled(*arguments) - plain(*arguments)))) == 0.0  # the same expression
+    _assert_same(*_jacobians([assembled, plain], arguments))
+
+
+def test_full_car_jacobian_equals_automatic_differentiation() -> None:
+    """Four corner jumps per interval start: the jump input is a matrix."""
+    vehicle = load_vehicle(None)
+    model = build_full_car(vehicle, front="gensys", rear="polytropic", smoothing="smooth")
+    design = dict(load_problem(PAPER).design.initial)
+    values = full_car_parameters(vehicle, front="gensys", rear="polytropic", designs={"front": design, "rear": design})
+    mesh, _ = _square_mesh(model, 4, horizon=1.0, intervals_per_second=8.0)
+    rng = np.random.default_rng(5)
+    inputs = rng.standard_normal((len(model.inputs), mesh.n_intervals * mesh.scheme.degree))
+    jumps = np.zeros((4, mesh.n_intervals))
+    jumps[:, 3] = [0.1, -0.1, 0.05, 0.0]
+    jumps[:, 6] = [0.0, 0.02, -0.1, 0.1]
+    assembled = road_constraints(model, mesh.scheme, mesh.length, inputs, jumps)
+    plain = plain_road_constraints(model, mesh.scheme, mesh.length, inputs, jumps)
+    arguments = _random_arguments(plain, model.parameter_vector(values), seed=11)
+    _assert_same(*_jacobians([assembled, plain], arguments))
+
+
+def test_the_assembled_jacobian_is_the_one_evaluated() -> None:
+    """CasADi takes the custom Jacobian (it could silently differentiate the graph instead)."""
+    model = build_air_quarter_car(smoothing="smooth", parametrisation="coefficients")
+    mesh, inputs = _square_mesh(model)
+    assembled = road_constraints(model, mesh.scheme, mesh.length, inputs, mesh.jump_before[None, :], "square")
+    symbols = [ca.MX.sym(f"a{i}", *assembled.size_in(i)) for i in range(assembled.n_in())]
+    jacobian = ca.Function("jacobian", symbols, [ca.jacobian(assembled(*symbols), symbols[0])])
+    called = {jacobian.instruction_MX(i).which_function().name()
+              for i in range(jacobian.n_instructions()) if jacobian.instruction_MX(i).is_call()}
+    assert "jac_square" in called
+
+
+def test_transcription_derivatives_equal_the_plain_nlp() -> None:
+    """The article's NLP on 2 s: the constraint Jacobian with the assembled blocks, and the exact Hessian
+    of the Lagrangian that :meth:`Transcription.exact_hessian` writes, equal CasADi's own on the plain NLP
+    (at the march's start and random multipliers)."""
+    from airspring.fit.identification import models
+    from airspring.fit.transcription import Transcription
+
+    problem = load_problem(PAPER).with_options(horizon=2.0)
+    passive, air = models(problem)
+    assembled, plain = (Transcription(problem, intervals_per_second=40.0, passive_model=passive, air_model=air,
+                                      assembled_jacobian=flag) for flag in (True, False))
+    assert plain.exact_hessian() is None
+    start = plain.start(problem.design.initial, eps=1e-3)
+    jacobians = []
+    for transcription in (assembled, plain):
+        nlp = transcription.nlp
+        jacobians.append(ca.Function("j", [nlp["x"], nlp["p"]], [ca.jacobian(nlp["g"], nlp["x"])])(start["x0"], start["p"]))
+    _assert_same(*jacobians)
+    nlp = plain.nlp
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", plain.n_g)
+    own = ca.Function("h", [nlp["x"], nlp["p"], lam_f, lam_g],
+                      [ca.triu(ca.hessian(lam_f * nlp["f"] + ca.dot(lam_g, nlp["g"]), nlp["x"])[0])])
+    multipliers = np.random.default_rng(2).standard_normal(plain.n_g)
+    _assert_same(assembled.exact_hessian()(start["x0"], start["p"], 0.7, multipliers),
+                 own(start["x0"], start["p"], 0.7, multipliers))
