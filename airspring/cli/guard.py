@@ -122,7 +122,13 @@ def _silenced(guard: Guard):
 
 
 def guarded(name: str, debug: bool, body: Callable[[Guard], int]) -> int:
-    """Run ``body(guard)`` so that every error ends as one line on stderr; returns the exit code."""
+    """Run ``body(guard)`` so that every error ends as one line on stderr; returns the exit code.
+
+    Every command's process first gets :func:`airspring.runtime.prepare_process`
+    (one BLAS thread, freed memory kept): the commands own their process."""
+    from airspring.runtime import prepare_process
+
+    prepare_process()
     guard = Guard(name, debug)
     try:
         code = _guarded(guard, body)
