@@ -10,9 +10,9 @@ solver, gets its memory and its threads; neither changes a number it computes.
   every factorisation page-faults its storage in again (245,000 minor faults in
   one identification, 2 s of system time). :func:`keep_freed_memory` raises
   glibc's mmap and trim thresholds (``mallopt``) to 1 GiB, so such blocks come
-  from the heap and are reused: the solve took 0.88 times as long. The peak
-  resident memory does not grow (freed blocks are reused, not added). On a
-  system without glibc nothing is changed.
+  from the heap and are reused: the solve took 0.88 times as long. The price
+  is memory held after it is freed: the default run's peak resident memory is
+  393 MB against 342 MB. On a system without glibc nothing is changed.
 * **One BLAS thread.** The KKT matrix is block-banded; its dense fronts are too
   small for a second OpenBLAS thread to pay, and on two cores that thread takes
   the core the helper process (the passive car's simulations, the figures) or a
