@@ -116,7 +116,8 @@ class SolverSettings:
     mumps_scaling: int = _setting(0, "", "MUMPS scaling option (0: off; model.md section 7).", minimum=-2, maximum=77)
     mumps_permuting_scaling: int = _setting(0, "", "MUMPS permuting scaling (0: off).", minimum=0, maximum=7)
     mumps_pivot_order: int = _setting(
-        6, "", "MUMPS pivot order (6: QAMD, twice as fast as AMF here; docs/performance.md).", minimum=0, maximum=7
+        2, "", "MUMPS pivot order (2: AMF, 0.7-0.85 times QAMD's solve on the chained Radau NLP; docs/performance.md).",
+        minimum=0, maximum=7
     )
     nlp_scaling_method: str = _setting(
         "none", "", "Ipopt's own NLP scaling (the NLP is scaled by construction).", choices=("none", "gradient-based")

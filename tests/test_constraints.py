@@ -15,7 +15,12 @@ import numpy as np
 import pytest
 
 from airspring.fit.collocation import make_mesh, road_inputs
-from airspring.fit.constraints import plain_road_constraints, road_constraints
+from airspring.fit.constraints import (
+    chained_road_constraints,
+    plain_chained_road_constraints,
+    plain_road_constraints,
+    road_constraints,
+)
 from airspring.physics.full_car import build_full_car, full_car_parameters
 from airspring.physics.gensys import build_air_quarter_car, coefficient_expressions
 from airspring.physics.polytropic import build_polytropic_quarter_car
@@ -80,6 +85,12 @@ def test_quarter_car_jacobian_equals_automatic_differentiation(spring: str, degr
     arguments = _random_arguments(plain, _nominal(model), seed=degree)
     assert float(ca.mmax(ca.fabs(assembled(*arguments) - plain(*arguments)))) == 0.0  # the same expression
     _assert_same(*_jacobians([assembled, plain], arguments))
+    # the chained form: the first start only
+    chained = chained_road_constraints(model, mesh.scheme, mesh.length, inputs, jumps)
+    plain_chained = plain_chained_road_constraints(model, mesh.scheme, mesh.length, inputs, jumps)
+    arguments[0] = arguments[0][:, :1]
+    assert float(ca.mmax(ca.fabs(chained(*arguments) - plain_chained(*arguments)))) == 0.0
+    _assert_same(*_jacobians([chained, plain_chained], arguments))
 
 
 def test_full_car_jacobian_equals_automatic_differentiation() -> None:
@@ -98,6 +109,36 @@ def test_full_car_jacobian_equals_automatic_differentiation() -> None:
     plain = plain_road_constraints(model, mesh.scheme, mesh.length, inputs, jumps)
     arguments = _random_arguments(plain, model.parameter_vector(values), seed=11)
     _assert_same(*_jacobians([assembled, plain], arguments))
+    chained = chained_road_constraints(model, mesh.scheme, mesh.length, inputs, jumps)
+    plain_chained = plain_chained_road_constraints(model, mesh.scheme, mesh.length, inputs, jumps)
+    arguments[0] = arguments[0][:, :1]
+    _assert_same(*_jacobians([chained, plain_chained], arguments))
+
+
+def test_chained_starts_solve_the_same_equations() -> None:
+    """Where the continuity holds (each start is the last point plus the kick), the chained residual
+    equals the residual of the form with every start a variable, and its continuity is zero."""
+    from airspring.fit.constraints import chained_starts
+
+    model = build_air_quarter_car(smoothing="smooth", parametrisation="coefficients")
+    mesh, inputs = _square_mesh(model)
+    jumps = mesh.jump_before[None, :]
+    plain = plain_road_constraints(model, mesh.scheme, mesh.length, inputs, jumps)
+    chained = plain_chained_road_constraints(model, mesh.scheme, mesh.length, inputs, jumps)
+    first, points, parameters, eps, scale = _random_arguments(plain, _nominal(model), seed=4)
+    starts = chained_starts(model, mesh.scheme, jumps, first[:, :1], ca.DM(points), ca.DM(parameters), ca.DM(scale))
+    g = np.array(plain(starts, points, parameters, eps, scale)).ravel()
+    n_residual = model.n_states * mesh.scheme.degree * mesh.n_intervals
+    assert np.abs(g[n_residual:]).max() < 1e-13  # the Radau end is the last point to rounding
+    assert np.abs(np.array(chained(first[:, :1], points, parameters, eps, scale)).ravel() - g[:n_residual]).max() == 0.0
+    assert np.abs(g[:n_residual]).max() > 1.0  # random states: the residuals themselves are not zero
+
+
+def test_chained_starts_need_radau() -> None:
+    model = build_air_quarter_car(smoothing="smooth", parametrisation="coefficients")
+    mesh = make_mesh(Square(), 1.0, intervals_per_second=8.0, degree=3, scheme="legendre")
+    with pytest.raises(ValueError, match="Radau"):
+        chained_road_constraints(model, mesh.scheme, mesh.length, road_inputs(Square(), mesh), mesh.jump_before[None, :])
 
 
 def test_the_assembled_jacobian_is_the_one_evaluated() -> None:

@@ -387,11 +387,11 @@ def test_paper_estimate_matches_the_real_nlp():
     assert abs(estimate.variables - nlp.n_x_nlp) <= 0.1 * nlp.n_x_nlp
     assert abs(estimate.constraints - nlp.n_g) <= 0.1 * nlp.n_g
     # the counts are exact, not only within 10 %
-    assert (estimate.variables, estimate.constraints) == (nlp.n_x_nlp, nlp.n_g) == (68006, 67982)
+    assert (estimate.variables, estimate.constraints) == (nlp.n_x_nlp, nlp.n_g) == (56024, 56000)
     assert [r.intervals for r in estimate.roads if r.fitted] == [d.mesh.n_intervals for d in nlp.roads]
     assert estimate.jumps == {"sine": 0, "square": 39, "sawtooth": 20, "random": 0}
-    # the default run peaks at 339 MB resident (330,660 KiB, /usr/bin/time)
-    assert abs(estimate.memory - 338.6e6) <= 0.1 * 338.6e6
+    # the default run peaks at 361 MB resident (352,280 KiB, /usr/bin/time)
+    assert abs(estimate.memory - 360.7e6) <= 0.1 * 360.7e6
 
 
 @pytest.mark.parametrize(
@@ -445,16 +445,16 @@ def test_estimate_to_dict_and_summary():
     assert isinstance(estimate, SizeEstimate)
     data = estimate.to_dict()
     assert {"variables", "constraints", "jacobian_nonzeros", "memory_bytes", "roads"} <= set(data)
-    assert data["variables"] == 68006 and data["memory_bytes"] == estimate.memory > BASE_MEMORY
+    assert data["variables"] == 56024 and data["memory_bytes"] == estimate.memory > BASE_MEMORY
     assert [road["jumps"] for road in data["roads"]] == [0, 39, 20, 0]
-    assert "68,006 variables" in estimate.summary() and "square 800 intervals (39 jumps)" in estimate.summary()
+    assert "56,024 variables" in estimate.summary() and "square 800 intervals (39 jumps)" in estimate.summary()
 
 
 def test_memory_limit_is_a_setting(tmp_path):
     path = write(tmp_path, "p.toml", PAPER_TEXT + "\n[limits]\nmax_memory = 0.1\n")
-    message = refused(path, "p.toml", "too big to solve here", "68,006 variables", "479,940 Jacobian nonzeros",
+    message = refused(path, "p.toml", "too big to solve here", "56,024 variables", "408,048 Jacobian nonzeros",
                       "at most 100 MB is allowed (limits.max_memory = 0.1 GB)")
-    assert "about 346 MB" in message
+    assert "about 380 MB" in message
     path = write(tmp_path, "q.toml", PAPER_TEXT + "\n[limits]\nmax_memory = 1.0\n")
     assert load_problem(path).limits.max_memory == 1.0
 

@@ -308,7 +308,7 @@ def _road_fits(problem: FullCarProblem, transcription: FullCarTranscription, x: 
                p: np.ndarray) -> tuple[CarRoadFit, ...]:
     times = sample_grid(problem.horizon, problem.validation.sample_step)
     fits = []
-    trajectories = transcription.air_trajectories(x, transcription.scale_of(p))
+    trajectories = transcription.air_trajectories(x, p)
     for data, air, squares in zip(transcription.roads, trajectories, transcription.road_mean_squares(x, p)):
         rms, nrmse, largest, target_rms = {}, {}, {}, {}
         for o in OUTPUTS:

@@ -454,7 +454,7 @@ def _road_fits(problem: Problem, transcription: Transcription, x: np.ndarray, p:
     sample_times = sample_grid(problem.horizon, problem.validation.sample_step)
     fits = []
     for data, air, mean_square in zip(
-        transcription.roads, transcription.air_trajectories(x, transcription.scale_of(p)), transcription.road_mean_squares(x, p)
+        transcription.roads, transcription.air_trajectories(x, p), transcription.road_mean_squares(x, p)
     ):
         z_air = air.evaluate("body_displacement", sample_times)
         if data.target is not None:

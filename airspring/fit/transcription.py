@@ -39,7 +39,14 @@ from airspring.fit.collocation import (
     march_function,
     road_inputs,
 )
-from airspring.fit.constraints import plain_road_constraints, road_constraints
+from airspring.fit.constraints import (
+    chained_road_constraints,
+    chained_starts,
+    chains_starts,
+    plain_chained_road_constraints,
+    plain_road_constraints,
+    road_constraints,
+)
 from airspring.numerics import trapezoid_weights
 from airspring.physics.comfort_filter import output_combination, with_weighted_acceleration
 from airspring.physics.gensys import coefficient_expressions, static_load_residual
@@ -202,7 +209,7 @@ class Transcription:
     """
 
     def __init__(self, problem: Problem, *, intervals_per_second: float, passive_model: Model, air_model: Model,
-                 assembled_jacobian: bool = True) -> None:
+                 assembled_jacobian: bool = True, chained: bool = True) -> None:
         self.problem = problem
         self.ride_terms = problem.objective.ride_terms
         if "weighted_acceleration" in self.ride_terms:
@@ -224,10 +231,17 @@ class Transcription:
         self.degree = degree = scheme.degree
         self.n_theta = len(DESIGN_PARAMETERS)
         body = air_model.state_index("body_displacement")
-        constraint_builder = road_constraints if assembled_jacobian else plain_road_constraints
+        # with Radau points the interval starts are chained (airspring.fit.constraints): n_x fewer
+        # variables and equations per interval, and smaller blocks for MUMPS to factorise
+        self.chained = chained and chains_starts(scheme)
+        builders = {(True, True): chained_road_constraints, (True, False): road_constraints,
+                    (False, True): plain_chained_road_constraints, (False, False): plain_road_constraints}
+        constraint_builder = builders[(assembled_jacobian, self.chained)]
+        plain_builder = builders[(False, self.chained)]
         self.assembled_jacobian = assembled_jacobian
-        # per road: the constraint builder's arguments, the call's and the position among the constraints
-        self._collocation: list[tuple[tuple, tuple, int]] = []
+        # per road: the plain builder, its arguments, the call's and the position among the constraints
+        self._collocation: list[tuple[Any, tuple, tuple, int]] = []
+        starts: list[Any] = []
 
         theta = ca.MX.sym("theta", self.n_theta)
         eps = ca.MX.sym("eps")
@@ -250,19 +264,22 @@ class Transcription:
         offset = self.n_theta
         for data in self.roads:
             n, label = data.mesh.n_intervals, data.case.name
-            start = ca.MX.sym(f"{label}_start", n_x, n)
+            # chained (Radau): the road's first start is a variable, the others are expressions
+            first = ca.MX.sym(f"{label}_start", n_x, 1 if self.chained else n)
             points = ca.MX.sym(f"{label}_points", n_x, n * degree)
             carried = ca.MX.sym(f"{label}_coefficients", len(self.carried_names), n)
             p = ca.vertcat(carried * ca.repmat(coefficient_scale, 1, n), ca.repmat(vehicle, 1, n))
-            road = (air_model, scheme, data.mesh.length, data.inputs, data.mesh.jump_before[None, :],
-                    f"{label}_collocation")
-            self._collocation.append((road, (start, points, p, eps, scale), len(constraints)))
+            jumps = data.mesh.jump_before[None, :]
+            road = (air_model, scheme, data.mesh.length, data.inputs, jumps, f"{label}_collocation")
+            self._collocation.append((plain_builder, road, (first, points, p, eps, scale), len(constraints)))
             constraints += [
-                constraint_builder(*road)(start, points, p, eps, scale),
+                constraint_builder(*road)(first, points, p, eps, scale),
                 ca.vec(carried[:, 1:] - carried[:, :-1]),
                 carried[:, 0] - design_scaled,
             ]
-            variables += [ca.vec(start), ca.vec(points), ca.vec(carried)]
+            variables += [ca.vec(first), ca.vec(points), ca.vec(carried)]
+            start = chained_starts(air_model, scheme, jumps, first, points, p, scale) if self.chained else first
+            starts.append(start)
             z_points = scale[body] * ca.vertcat(start[body, :], ca.reshape(points[body, :], degree, n))
             target = None
             if data.samples is None:
@@ -279,13 +296,12 @@ class Transcription:
                 road_terms.append(road_mean_square(values, data, problem.horizon, term_target))
             term_mean_squares.append(road_terms)
             self.blocks.append((offset, n))
-            offset += n_x * n * (degree + 1) + carried.numel()
+            offset += first.numel() + points.numel() + carried.numel()
             # the first state of every road is fixed at rest on the road, the rest free
             fixed = ca.DM(air_model.initial_state(data.start_height)) / scale
-            free = ca.DM.ones(n_x, n - 1) * ca.inf
-            others = ca.DM.ones(points.numel() + carried.numel()) * ca.inf
-            lower += [ca.vec(ca.horzcat(fixed, -free)), -others]
-            upper += [ca.vec(ca.horzcat(fixed, free)), others]
+            free = ca.DM.ones(first.numel() - n_x + points.numel() + carried.numel()) * ca.inf
+            lower += [fixed, -free]
+            upper += [fixed, free]
 
         if problem.static_load:
             sprung_mass = vehicle[VEHICLE_PARAMETERS.index("sprung_mass")]
@@ -312,6 +328,7 @@ class Transcription:
         self.bounds = ca.Function("bounds", [scale], [ca.vertcat(*lower), ca.vertcat(*upper)])
         self.constraint_function = ca.Function("g", [x, parameters], [g])
         self.mean_squares = ca.Function("mean_squares", [x, parameters], [ca.vertcat(*mean_squares)])
+        self.starts = ca.Function("starts", [x, parameters], [ca.horzcat(*starts)])
         self.lbg = self.ubg = np.zeros(self.n_g)
 
     def gauss_newton(self, regularisation: float) -> ca.Function:
@@ -349,8 +366,8 @@ class Transcription:
         if not self.assembled_jacobian:
             return None
         constraints = list(self._constraints)
-        for road, call, position in self._collocation:
-            constraints[position] = plain_road_constraints(*road)(*call)
+        for plain_builder, road, call, position in self._collocation:
+            constraints[position] = plain_builder(*road)(*call)
         x, p = self.nlp["x"], self.nlp["p"]
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
         lagrangian = lam_f * self.nlp["f"] + ca.dot(lam_g, ca.vertcat(*constraints))
@@ -431,7 +448,7 @@ class Transcription:
         x_start = [self.theta(design)]
         for data, (x0, xc) in zip(self.roads, marches):
             x_start += [
-                ca.vec(x0 / scale),
+                ca.vec((x0[:, 0] if self.chained else x0) / scale),  # chained: the first start only
                 ca.vec(xc / ca.repmat(scale, degree, 1)),
                 ca.vec(ca.repmat(response / response, 1, data.mesh.n_intervals)),
             ]
@@ -486,15 +503,22 @@ class Transcription:
         theta = np.clip(np.asarray(x).ravel()[: self.n_theta], 0.0, 1.0)
         return theta, {n: float(v) for n, v in self.problem.design.from_unit(theta).items()}
 
-    def air_trajectories(self, x: np.ndarray, scale: np.ndarray) -> list[CollocationTrajectory]:
-        """The air car's collocation states of every road, unscaled."""
+    def air_trajectories(self, x: np.ndarray, p: np.ndarray) -> list[CollocationTrajectory]:
+        """The air car's collocation states of every road, unscaled, from a solution and the parameters."""
         x = np.asarray(x).ravel()
+        scale = self.scale_of(p)
         n_x, degree = self.air_model.n_states, self.degree
-        result = []
+        chained = getattr(self, "chained", False)  # the full car's transcription does not chain
+        starts = np.array(self.starts(x, p)) if chained else None
+        result, column = [], 0
         for data, (offset, n) in zip(self.roads, self.blocks):
             size = n_x * n
-            start_values = x[offset : offset + size].reshape(n, n_x).T
-            point_values = x[offset + size : offset + size * (degree + 1)].reshape(n, degree, n_x)
+            if chained:  # the first start only is in x; the others are the chained expressions
+                start_values, points_offset = starts[:, column : column + n], offset + n_x
+                column += n
+            else:
+                start_values, points_offset = x[offset : offset + size].reshape(n, n_x).T, offset + size
+            point_values = x[points_offset : points_offset + size * degree].reshape(n, degree, n_x)
             states = np.empty((n_x, n, degree + 1))
             states[:, :, 0] = start_values * scale[:, None]
             states[:, :, 1:] = point_values.transpose(2, 0, 1) * scale[:, None, None]

@@ -307,7 +307,7 @@ hold at most 4 MiB and nest tables and arrays at most 32 deep; a CSV at most
 256 MiB. Before anything is built, the NLP's variables, Jacobian nonzeros and
 the solve's peak memory are estimated (`airspring.problem.size`); a problem
 whose estimate exceeds `limits.max_memory` is refused with the estimate
-(`problems/paper.toml`: 68,006 variables, 479,940 nonzeros, about 350 MB).
+(`problems/paper.toml`: 56,024 variables, 408,048 nonzeros, about 380 MB).
 
 ## Other kinds of problem
 

@@ -13,30 +13,38 @@ counted, not listed (:meth:`airspring.roads.Road.jump_count`), so a road with
 billions of them costs nothing to estimate.
 
 Counts (one fitted road of ``N`` intervals, degree ``d``, ``n_x = 6`` states of
-the air car, ``n_c = 4`` response coefficients carried per interval):
+the air car, ``n_c = 4`` response coefficients carried per interval). With Radau
+points (the default) the interval starts are chained
+(:mod:`airspring.fit.constraints`): only the road's first start is a variable
+and there is no continuity equation. Then:
 
-* variables ``N (n_x (d + 1) + n_c)``, plus the 6 scaled design parameters once;
-* constraints ``N (n_x (d + 1) + n_c) - n_x`` (``n_x d`` collocation residuals
-  per interval, continuity and the carried coefficients between intervals, the
-  coefficients tied to the design at the first), plus one for ``static_load``;
-* Jacobian nonzeros ``N (n_x d (d + 1) + 19 d + n_x (d + 2) + 2 n_c) - n_x (d + 2) + 16``
-  per road:
-  each residual sees its own state at the ``d + 1`` points of the interval, the
-  other states and the coefficients the air car's right-hand side holds (19 per
-  point), each continuity row the ``d + 1`` points and the next start, each
-  carried coefficient its neighbour; the first interval's ties to the design
-  hold 24 nonzeros; the static-load constraint 2. Exact for every degree and
-  grading (the tests compare it with CasADi's sparsity).
+* variables ``N (n_x d + n_c) + n_x``, plus the 6 scaled design parameters once;
+* constraints ``N (n_x d + n_c)`` (``n_x d`` collocation residuals per interval,
+  the carried coefficients between intervals, the coefficients tied to the
+  design at the first), plus one for ``static_load``;
+* Jacobian nonzeros ``N (n_x d (d + 1) + 19 d + 2 n_c) + 16`` per road: each
+  residual sees its own state at the ``d + 1`` points of the interval (the start
+  being the previous interval's last point), the other states and the
+  coefficients the air car's right-hand side holds (19 per point), each carried
+  coefficient its neighbour; the first interval's ties to the design hold 24
+  nonzeros; the static-load constraint 2.
+
+With Legendre points every start is a variable, with a continuity equation that
+sees the ``d + 1`` points and the next start: ``N n_x`` more variables,
+``(N - 1) n_x`` more constraints, ``(N - 1) n_x (d + 2)`` more nonzeros. Exact
+for every degree and grading (the tests compare it with CasADi's sparsity).
 
 Memory is calibrated on real runs of ``problems/paper.toml`` (peak resident
-memory at horizons 5, 20 and 40 s: 146, 339 and 606 MB, 120 000 to 960 000
-Jacobian nonzeros): a fixed :data:`BASE_MEMORY` (Python, CasADi, NumPy), then
-:data:`BYTES_PER_NONZERO` per Jacobian nonzero (the expression graphs, Ipopt's
-KKT system and its MUMPS factor), then :data:`BYTES_PER_SAMPLE` per sample of
-every trajectory the integrator's check keeps (``horizon / sample_step + 1``
-samples, three simulations per fitted road with a model target, two per other
-road). The model is within 3 % of those runs. One process of a multistart
-holds one such solve.
+memory of ``python -m airspring.identify`` at horizons 5, 20 and 40 s: 175, 361
+and 677 MB, 102,000 to 816,000 Jacobian nonzeros): a fixed :data:`BASE_MEMORY`
+(Python, CasADi, NumPy), then :data:`BYTES_PER_NONZERO` per Jacobian nonzero
+(the expression graphs, Ipopt's KKT system and its MUMPS factor, which the
+command keeps allocated between factorisations, :mod:`airspring.runtime`), then
+:data:`BYTES_PER_SAMPLE` per sample of every trajectory the integrator's check
+keeps (``horizon / sample_step + 1`` samples, three simulations per fitted road
+with a model target, two per other road). The model is within 11 % of those
+runs (5 s: 155 MB estimated; 20 s: 380 MB; 40 s: 680 MB). One process of a
+multistart holds one such solve.
 
 :func:`check_size` refuses a problem whose estimate exceeds ``limits.max_memory``
 (by default half of this machine's physical memory, :func:`machine_memory`).
@@ -68,7 +76,7 @@ __all__ = [
 #: Resident memory of a run before any NLP (bytes): the interpreter, CasADi, NumPy.
 BASE_MEMORY = 80_000_000
 #: Peak memory per Jacobian nonzero of the NLP (bytes), from the runs of the module notes.
-BYTES_PER_NONZERO = 440
+BYTES_PER_NONZERO = 600
 #: Memory per sample of one simulated trajectory of the integrator's check (bytes).
 BYTES_PER_SAMPLE = 250
 #: Memory assumed when the machine's cannot be read (bytes).
@@ -160,7 +168,7 @@ class SizeEstimate:
         return {road.name: road.jumps for road in self.roads}
 
     def summary(self) -> str:
-        """One line: ``"about 346 MB: 68,006 variables, 479,940 Jacobian nonzeros, ..."``."""
+        """One line: ``"about 380 MB: 56,024 variables, 408,048 Jacobian nonzeros, ..."``."""
         fitted = ", ".join(f"{r.name} {r.intervals:,} intervals ({r.jumps:,} jumps)" for r in self.roads if r.fitted)
         return (
             f"about {format_bytes(self.memory)}: {self.variables:,} variables, {self.constraints:,} constraints, "
@@ -218,9 +226,13 @@ def estimate_size(problem: Any, *, intervals_per_second: float | None = None) ->
     filtered = "weighted_acceleration" in problem.objective.ride_terms
     states = _STATES + (_FILTER_STATES if filtered else 0)
     coupling += _FILTER_COUPLING[model] if filtered else 0
-    per_interval = states * (degree + 1) + carried
-    nonzeros_per_interval = states * degree * (degree + 1) + coupling * degree + states * (degree + 2) + 2 * carried
-    nonzeros_at_the_ends = _FIRST_TIE[model] - states * (degree + 2) - 2 * carried
+    # Radau points chain the interval starts (airspring.fit.constraints): only each road's first start is a
+    # variable, and there is no continuity equation (its states * (degree + 2) nonzeros per interval)
+    chained = mesh.scheme == "radau"
+    continuity = 0 if chained else states * (degree + 2)
+    per_interval = states * (degree if chained else degree + 1) + carried
+    nonzeros_per_interval = states * degree * (degree + 1) + coupling * degree + continuity + 2 * carried
+    nonzeros_at_the_ends = _FIRST_TIE[model] - continuity - 2 * carried
     roads: list[RoadSize] = []
     for case in problem.roads:
         jumps, intervals = _mesh_count(case.road, horizon, rate, mesh.smooth_intervals_per_second, mesh.grading)
@@ -230,8 +242,8 @@ def estimate_size(problem: Any, *, intervals_per_second: float | None = None) ->
                 fitted=True,
                 jumps=jumps,
                 intervals=intervals,
-                variables=intervals * per_interval,
-                constraints=intervals * per_interval - states,
+                variables=intervals * per_interval + (states if chained else 0),
+                constraints=intervals * per_interval - (0 if chained else states),
                 jacobian_nonzeros=intervals * nonzeros_per_interval + nonzeros_at_the_ends,
             )
         )
