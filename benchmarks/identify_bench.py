@@ -73,6 +73,7 @@ from airspring.physics.gensys import AIR_STATES, coefficients
 from airspring.physics.quarter_car import PASSIVE_STATES
 from airspring.pipeline import helper_process
 from airspring.problem.problem import Problem
+from airspring.runtime import prepare_process
 
 BENCHMARKS = Path(__file__).resolve().parent
 ROOT = BENCHMARKS.parent
@@ -630,6 +631,9 @@ def _section_end_to_end(problem_path: str | None, repeat: int) -> dict[str, Any]
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print its tables; returns 0."""
     arguments = _parser().parse_args(argv)
+    # the process settings the command gives itself (airspring.runtime), so the in-process runs measure
+    # what the command runs; the shooting shares the process, so it gets them too
+    prepare_process()
     started = time.perf_counter()
     summary: dict[str, Any] = {"machine_start": _machine("start")}
     problem = load_problem(arguments.problem)

@@ -22,9 +22,11 @@ import time
 from airspring import load_problem
 from airspring.fit.identification import identify
 from airspring.fit.multistart import multistart
+from airspring.runtime import prepare_process
 
 
 def main() -> None:
+    prepare_process()  # as the command does (airspring.runtime); the forked workers inherit it
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--starts", type=int, default=64)
     parser.add_argument("--workers", type=int, default=2)
