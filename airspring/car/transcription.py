@@ -48,7 +48,14 @@ from airspring.fit.collocation import (
     march,
     road_inputs,
 )
-from airspring.fit.constraints import road_constraints
+from airspring.fit.constraints import (
+    chained_road_constraints,
+    chained_starts,
+    chains_starts,
+    plain_chained_road_constraints,
+    plain_road_constraints,
+    road_constraints,
+)
 from airspring.fit.transcription import Transcription, road_mean_square
 from airspring.physics.gensys import coefficient_expressions
 from airspring.physics.model import Model
@@ -236,7 +243,8 @@ class FullCarTranscription(Transcription):
     ``coefficient_axles``.
     """
 
-    def __init__(self, problem: Any, *, intervals_per_second: float, passive_model: Model, air_model: Model) -> None:
+    def __init__(self, problem: Any, *, intervals_per_second: float, passive_model: Model, air_model: Model,
+                 chained: bool = False) -> None:
         self.problem = problem
         self.passive_model, self.air_model = passive_model, air_model
         self.intervals_per_second = intervals_per_second
@@ -261,6 +269,14 @@ class FullCarTranscription(Transcription):
         # the collocation constraints with their assembled Jacobian (airspring.fit.constraints), and what
         # Transcription.exact_hessian needs to write them plainly
         self.assembled_jacobian, self._collocation = True, []
+        # Radau points can chain the interval starts (airspring.fit.constraints), as the quarter car does; off by
+        # default: measured on problems/full_car.toml (4 s) the chained NLP took 27 Gauss-Newton iterations
+        # against 15 (21.9 s against 13.5 s), and on a seeded 0.5 s variant its exact retry did not converge in
+        # 400 iterations where the unchained one converged in 35 (docs/performance.md)
+        self.chained = chained and chains_starts(scheme)
+        builder, plain_builder = ((chained_road_constraints, plain_chained_road_constraints) if self.chained
+                                  else (road_constraints, plain_road_constraints))
+        starts: list[Any] = []
         outputs = [air_model.state_index(o) for o in OUTPUTS]
 
         theta = ca.MX.sym("theta", self.n_theta)
@@ -277,28 +293,30 @@ class FullCarTranscription(Transcription):
         offset = self.n_theta
         for data in self.roads:
             n, label = data.mesh.n_intervals, data.case.name
-            start = ca.MX.sym(f"{label}_start", n_x, n)
+            first_start = ca.MX.sym(f"{label}_start", n_x, 1 if self.chained else n)
             points = ca.MX.sym(f"{label}_points", n_x, n * degree)
             carried = ca.MX.sym(f"{label}_carried", n_carried, n)
             p = self._model_parameters(carried * ca.repmat(carried_scale, 1, n), fixed, n)
             # the full car's jump map takes a 4-vector of corner jumps per interval start
             road = (air_model, scheme, data.mesh.length, data.inputs, data.jumps.T, f"{label}_collocation")
-            self._collocation.append((road, (start, points, p, eps, scale), len(constraints)))
-            constraints += [road_constraints(*road)(start, points, p, eps, scale),
+            self._collocation.append((plain_builder, road, (first_start, points, p, eps, scale), len(constraints)))
+            constraints += [builder(*road)(first_start, points, p, eps, scale),
                             ca.vec(carried[:, 1:] - carried[:, :-1]), carried[:, 0] - first]
-            variables += [ca.vec(start), ca.vec(points), ca.vec(carried)]
+            variables += [ca.vec(first_start), ca.vec(points), ca.vec(carried)]
+            start = (chained_starts(air_model, scheme, data.jumps.T, first_start, points, p, scale) if self.chained
+                     else first_start)
+            starts.append(start)
             for o, i in zip(OUTPUTS, outputs):
                 target = ca.MX.sym(f"{label}_{o}_target", degree + 1, n)
                 targets.append(target)
                 y_points = scale[i] * ca.vertcat(start[i, :], ca.reshape(points[i, :], degree, n))
                 terms.append(data.weights[o] * road_mean_square(y_points, data, problem.horizon, target))
             self.blocks.append((offset, n))
-            offset += n_x * n * (degree + 1) + carried.numel()
+            offset += first_start.numel() + points.numel() + carried.numel()
             # the first state of every road is fixed (by its bounds, set by start()) at rest on the road
-            free = ca.DM.ones(n_x, n - 1) * ca.inf
-            others = ca.DM.ones(points.numel() + carried.numel()) * ca.inf
-            lower += [ca.vec(ca.horzcat(ca.DM.zeros(n_x), -free)), -others]
-            upper += [ca.vec(ca.horzcat(ca.DM.zeros(n_x), free)), others]
+            free = ca.DM.ones(first_start.numel() - n_x + points.numel() + carried.numel()) * ca.inf
+            lower += [ca.DM.zeros(n_x), -free]
+            upper += [ca.DM.zeros(n_x), free]
         self._constraints = constraints
         x, g = ca.vertcat(*variables), ca.vertcat(*constraints)
         parameters = ca.vertcat(eps, fixed, scale, carried_scale, *[ca.vec(t) for t in targets])
@@ -307,6 +325,7 @@ class FullCarTranscription(Transcription):
         self._lower, self._upper = ca.vertcat(*lower), ca.vertcat(*upper)
         self.constraint_function = ca.Function("g", [x, parameters], [g])
         self.terms = ca.Function("terms", [x, parameters], [ca.vertcat(*terms)])
+        self.starts = ca.Function("starts", [x, parameters], [ca.horzcat(*starts)])
         self.lbg = self.ubg = np.zeros(self.n_g)
 
     @property
@@ -378,8 +397,8 @@ class FullCarTranscription(Transcription):
         lower, upper = np.array(self._lower).ravel().copy(), np.array(self._upper).ravel().copy()
         for (initial, trajectory), (offset, n) in zip(marches, self.blocks):
             states = trajectory.states / scale[:, None, None]
-            x_start += [states[:, :, 0].T.ravel(), states[:, :, 1:].transpose(1, 2, 0).ravel(),
-                        np.tile(carried, n)]
+            starts = states[:, :1, 0] if self.chained else states[:, :, 0]  # chained: the first start only
+            x_start += [starts.T.ravel(), states[:, :, 1:].transpose(1, 2, 0).ravel(), np.tile(carried, n)]
             lower[offset : offset + len(initial)] = upper[offset : offset + len(initial)] = initial / scale
         targets = [data.target_points[o].T.ravel() for data in self.roads for o in OUTPUTS]
         fixed = np.concatenate([[values[n] for n in self.fixed_names], scale, carried_scale, *targets])
@@ -418,7 +437,7 @@ class FullCarTranscription(Transcription):
 # -- size ----------------------------------------------------------------------
 
 
-def estimate_full_car_size(problem: Any, *, parametrisation: str = "coefficients") -> dict[str, float]:
+def estimate_full_car_size(problem: Any, *, parametrisation: str = "coefficients", chained: bool = False) -> dict[str, float]:
     """Variables, constraints and peak memory of the full car's NLP, from the meshes alone.
 
     Memory follows :mod:`airspring.problem.size`'s calibration per Jacobian
@@ -444,9 +463,11 @@ def estimate_full_car_size(problem: Any, *, parametrisation: str = "coefficients
                            smooth_intervals_per_second=problem.mesh.smooth_intervals_per_second,
                            degree=degree, scheme=problem.mesh.scheme, grading=problem.mesh.grading)
         n = mesh.n_intervals
-        variables += n * (n_x * (degree + 1) + n_carried)
-        constraints += n * (n_x * (degree + 1) + n_carried) - n_x
-        nonzeros += n * (degree * per_point + n_x * (degree + 2) + 2 * n_carried)
+        # chained starts (Radau): only the first start is a variable, no continuity rows
+        starts, continuity = (1, 0) if chained and chains_starts(mesh.scheme) else (n, n - 1)
+        variables += n * (n_x * degree + n_carried) + starts * n_x
+        constraints += n * (n_x * degree + n_carried) + continuity * n_x
+        nonzeros += n * (degree * per_point + 2 * n_carried) + continuity * n_x * (degree + 2)
     samples = problem.horizon / problem.validation.sample_step + 1
     simulations = 3 * len(problem.roads) + 2 * len(problem.checks)
     memory = BASE_MEMORY + BYTES_PER_NONZERO * nonzeros + BYTES_PER_SAMPLE * samples * simulations * n_x / 6
