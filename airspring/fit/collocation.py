@@ -43,6 +43,7 @@ __all__ = [
     "CollocationTrajectory",
     "collocation_equations",
     "jump_kicks",
+    "kicks_at",
     "march_function",
     "SCHEMES",
 ]
@@ -311,12 +312,18 @@ def jump_kicks(model: Model, mesh: Mesh, parameters: Any) -> Any:
     continuous); ``parameters`` is a column or one column per interval. Numbers
     give numbers, symbols give an expression.
     """
-    n = mesh.n_intervals
+    return kicks_at(model, np.asarray(mesh.jump_before, dtype=float)[None, :], parameters)
+
+
+def kicks_at(model: Model, jumps: np.ndarray, parameters: Any) -> Any:
+    """:func:`jump_kicks` for jumps given as a matrix, one row per jump input of the model (the full
+    car's four corners) and one column per interval (the first is not used)."""
+    n = jumps.shape[1]
     if n < 2:
         return ca.DM(model.n_states, 0)
     p = parameters[:, 1:] if parameters.shape[1] > 1 else ca.repmat(parameters, 1, n - 1)
     zeros = ca.DM.zeros(model.n_states, n - 1)
-    return model.jump_function.map(n - 1)(zeros, ca.DM(mesh.jump_before[1:]).T, p)
+    return model.jump_function.map(n - 1)(zeros, ca.DM(jumps[:, 1:]), p)
 
 
 def _interval_solver(model: Model, scheme: CollocationScheme, tolerance: float) -> tuple[ca.Function, ca.Function, ca.Function]:

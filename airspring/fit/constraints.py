@@ -43,7 +43,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from airspring.fit.collocation import CollocationScheme, interval_function
+from airspring.fit.collocation import CollocationScheme, interval_function, kicks_at
 from airspring.physics.model import Model
 
 __all__ = ["road_constraints", "plain_road_constraints", "chained_road_constraints", "plain_chained_road_constraints",
@@ -66,10 +66,7 @@ def _symbols(model: Model, scheme: CollocationScheme, n: int, start_columns: int
 def _kicks(model: Model, jumps: np.ndarray, parameters: Any, scale: Any) -> Any:
     """The scaled state jump at every interval start after the first, ``n_x`` by ``N - 1``."""
     n = jumps.shape[1]
-    if n < 2:
-        return ca.DM(model.n_states, 0)
-    kick = model.jump_function.map(n - 1)(ca.DM.zeros(model.n_states, n - 1), ca.DM(jumps[:, 1:]), parameters[:, 1:])
-    return kick / ca.repmat(scale, 1, n - 1)
+    return kicks_at(model, jumps, parameters) / ca.repmat(scale, 1, n - 1) if n > 1 else ca.DM(model.n_states, 0)
 
 
 def chained_starts(model: Model, scheme: CollocationScheme, jumps: np.ndarray, first: Any, points: Any,

@@ -508,12 +508,11 @@ class Transcription:
         x = np.asarray(x).ravel()
         scale = self.scale_of(p)
         n_x, degree = self.air_model.n_states, self.degree
-        chained = getattr(self, "chained", False)  # the full car's transcription does not chain
-        starts = np.array(self.starts(x, p)) if chained else None
+        starts = np.array(self.starts(x, p)) if self.chained else None
         result, column = [], 0
         for data, (offset, n) in zip(self.roads, self.blocks):
             size = n_x * n
-            if chained:  # the first start only is in x; the others are the chained expressions
+            if self.chained:  # the first start only is in x; the others are the chained expressions
                 start_values, points_offset = starts[:, column : column + n], offset + n_x
                 column += n
             else:
