@@ -658,11 +658,15 @@ def _assert_no_partial_file(out: Path) -> None:
 @pytest.mark.slow
 def test_sigkill_while_writing_leaves_no_partial_file_and_a_clean_run_no_temporary(tmp_path):
     """SIGKILL at seeded random moments while the outputs are written (each write paused
-    half-way by AIRSPRING_WRITE_PAUSE, so that the kills land inside writes), then a clean run."""
+    half-way by AIRSPRING_WRITE_PAUSE, so that the kills land inside writes), then a clean run.
+
+    The pause (0.5 s per text file, five of them) keeps a temporary file on disk for most of the
+    2 s the kill is drawn from: with 0.15 s the writes of a faster identification were over
+    before all three kills in one CI run."""
     problem = _paper_short(tmp_path)
     out = tmp_path / "out"
     rng = random.Random(13)
-    env = {**environment(), "AIRSPRING_WRITE_PAUSE": "0.15"}
+    env = {**environment(), "AIRSPRING_WRITE_PAUSE": "0.5"}
     outputs = {"result.json", "overview.png"} | {f"{road}.{ext}" for road in ("sine", "square", "sawtooth", "random")
                                                   for ext in ("csv", "png")}
     killed_with_temporaries = 0
