@@ -48,14 +48,7 @@ from airspring.fit.collocation import (
     march,
     road_inputs,
 )
-from airspring.fit.constraints import (
-    chained_road_constraints,
-    chained_starts,
-    chains_starts,
-    plain_chained_road_constraints,
-    plain_road_constraints,
-    road_constraints,
-)
+from airspring.fit.constraints import builders, chained_starts, chains_starts
 from airspring.fit.transcription import Transcription, road_mean_square
 from airspring.physics.gensys import coefficient_expressions
 from airspring.physics.model import Model
@@ -274,8 +267,7 @@ class FullCarTranscription(Transcription):
         # against 15 (21.9 s against 13.5 s), and on a seeded 0.5 s variant its exact retry did not converge in
         # 400 iterations where the unchained one converged in 35 (docs/performance.md)
         self.chained = chained and chains_starts(scheme)
-        builder, plain_builder = ((chained_road_constraints, plain_chained_road_constraints) if self.chained
-                                  else (road_constraints, plain_road_constraints))
+        builder, plain_builder = builders(chained=self.chained)
         starts: list[Any] = []
         outputs = [air_model.state_index(o) for o in OUTPUTS]
 

@@ -47,7 +47,7 @@ from airspring.fit.collocation import CollocationScheme, interval_function, kick
 from airspring.physics.model import Model
 
 __all__ = ["road_constraints", "plain_road_constraints", "chained_road_constraints", "plain_chained_road_constraints",
-           "chains_starts"]
+           "chains_starts", "chained_starts", "builders"]
 
 _NAMES = ["start", "points", "parameters", "eps", "scale"]
 
@@ -55,6 +55,20 @@ _NAMES = ["start", "points", "parameters", "eps", "scale"]
 def chains_starts(scheme: CollocationScheme) -> bool:
     """Whether the scheme's last point is the interval's end (Radau), so the starts can be chained."""
     return bool(np.isclose(scheme.tau[-1], 1.0))
+
+
+def _require_chained(scheme: CollocationScheme) -> None:
+    if not chains_starts(scheme):
+        raise ValueError(f"chained starts need a scheme whose last point is 1 (Radau), not {scheme.name}")
+
+
+def builders(*, chained: bool, assembled: bool = True) -> tuple[Any, Any]:
+    """The road-constraint builder of a transcription and its plain twin (which the exact Hessian is
+    written from): chained or not, with the assembled Jacobian or CasADi's own."""
+    plain = plain_chained_road_constraints if chained else plain_road_constraints
+    if not assembled:
+        return plain, plain
+    return (chained_road_constraints if chained else road_constraints), plain
 
 
 def _symbols(model: Model, scheme: CollocationScheme, n: int, start_columns: int) -> list[ca.MX]:
@@ -125,8 +139,7 @@ def plain_chained_road_constraints(model: Model, scheme: CollocationScheme, leng
                                    inputs: np.ndarray, jumps: np.ndarray, name: str = "road") -> ca.Function:
     """``name(start, points, parameters, eps, scale) -> vec(residual)`` with chained starts (module
     notes), ``start`` the road's first (``n_x`` by 1); CasADi's own AD. Radau schemes only."""
-    if not chains_starts(scheme):
-        raise ValueError(f"chained starts need a scheme whose last point is 1 (Radau), not {scheme.name}")
+    _require_chained(scheme)
     lengths, jumps = _checked(lengths, jumps)
     symbols = _symbols(model, scheme, lengths.size, 1)
     g = _chained_expression(model, scheme, lengths, inputs, jumps, symbols)
@@ -238,8 +251,7 @@ def road_constraints(model: Model, scheme: CollocationScheme, lengths: np.ndarra
 def chained_road_constraints(model: Model, scheme: CollocationScheme, lengths: np.ndarray, inputs: np.ndarray,
                              jumps: np.ndarray, name: str = "road") -> ca.Function:
     """:func:`plain_chained_road_constraints` with its Jacobian assembled from one interval's."""
-    if not chains_starts(scheme):
-        raise ValueError(f"chained starts need a scheme whose last point is 1 (Radau), not {scheme.name}")
+    _require_chained(scheme)
     lengths, jumps = _checked(lengths, jumps)
     n, n_x, d, n_p = lengths.size, model.n_states, scheme.degree, len(model.parameters)
     symbols = _symbols(model, scheme, n, 1)

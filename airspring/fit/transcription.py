@@ -39,14 +39,7 @@ from airspring.fit.collocation import (
     march_function,
     road_inputs,
 )
-from airspring.fit.constraints import (
-    chained_road_constraints,
-    chained_starts,
-    chains_starts,
-    plain_chained_road_constraints,
-    plain_road_constraints,
-    road_constraints,
-)
+from airspring.fit.constraints import builders, chained_starts, chains_starts
 from airspring.numerics import trapezoid_weights
 from airspring.physics.comfort_filter import output_combination, with_weighted_acceleration
 from airspring.physics.gensys import coefficient_expressions, static_load_residual
@@ -234,10 +227,7 @@ class Transcription:
         # with Radau points the interval starts are chained (airspring.fit.constraints): n_x fewer
         # variables and equations per interval, and smaller blocks for MUMPS to factorise
         self.chained = chained and chains_starts(scheme)
-        builders = {(True, True): chained_road_constraints, (True, False): road_constraints,
-                    (False, True): plain_chained_road_constraints, (False, False): plain_road_constraints}
-        constraint_builder = builders[(assembled_jacobian, self.chained)]
-        plain_builder = builders[(False, self.chained)]
+        constraint_builder, plain_builder = builders(chained=self.chained, assembled=assembled_jacobian)
         self.assembled_jacobian = assembled_jacobian
         # per road: the plain builder, its arguments, the call's and the position among the constraints
         self._collocation: list[tuple[Any, tuple, tuple, int]] = []
