@@ -3,7 +3,7 @@
 Each group is a frozen dataclass whose fields carry their default, unit, allowed
 range and a one-line description (do-mpc keeps its settings this way). The
 problem file's ``[mesh]``, ``[smoothing]``, ``[solver]``, ``[validation]``,
-``[multistart]``, ``[limits]`` and ``[objective]`` tables are validated against schema sections generated from
+``[multistart]``, ``[limits]``, ``[objective]`` and ``[continuation]`` tables are validated against schema sections generated from
 these dataclasses (:func:`section`), so each default lives in exactly one
 place: here.
 
@@ -30,6 +30,7 @@ __all__ = [
     "MultistartSettings",
     "LimitSettings",
     "ObjectiveSettings",
+    "ContinuationSettings",
     "OBJECTIVE_TERMS",
     "SETTINGS_TABLES",
     "section",
@@ -250,6 +251,21 @@ class ObjectiveSettings:
         return tuple(n for n in OBJECTIVE_TERMS[1:] if getattr(self, n) > 0)
 
 
+@dataclass(frozen=True)
+class ContinuationSettings:
+    """How a solve is started: a first solve on the first seconds of every road."""
+
+    first_horizon: float = _setting(
+        3.0, "s", "First solve the first seconds of every road (first mesh, first eps) and start the full horizon "
+        "from its design; used when at most a quarter of the horizon; if it fails, the full horizon starts from the "
+        "guess (0: off; docs/performance.md).", minimum=0.0, maximum=3600.0,
+    )
+
+    def applies(self, horizon: float) -> bool:
+        """Whether the first solve is made for a problem of ``horizon`` seconds."""
+        return 0.0 < self.first_horizon <= horizon / 4
+
+
 #: The objective's terms, the body displacement first.
 OBJECTIVE_TERMS: tuple[str, ...] = ("body_displacement", "weighted_acceleration", "suspension_travel", "tyre_load")
 
@@ -263,6 +279,7 @@ SETTINGS_TABLES: dict[str, type] = {
     "multistart": MultistartSettings,
     "limits": LimitSettings,
     "objective": ObjectiveSettings,
+    "continuation": ContinuationSettings,
 }
 
 _KINDS = {"str": str, "int": int, "float": float, "tuple[float, ...]": list, "bool": bool}

@@ -276,7 +276,8 @@ def identification_function(problem: Problem, *, name: str = "identify") -> tupl
     initial_infeasibility, march_residual)``.
 
     The continuation of :func:`airspring.fit.identification.identify` (without
-    ``static_load``'s free pre-solve) on the same
+    ``static_load``'s free pre-solve, and without the first-horizon solve, whose
+    failure :func:`identify` tolerates: a failed solve here raises) on the same
     :class:`~airspring.fit.transcription.Transcription`: each mesh is started
     from the air car marched at the design so far and scaled from that march,
     and the passive target is marched from the ``passive_parameters`` input,
@@ -285,7 +286,7 @@ def identification_function(problem: Problem, *, name: str = "identify") -> tupl
     when the function is called (``error_on_fail``).
     """
     cars = models(problem)
-    plan = continuation(problem)
+    plan = [stage for stage in continuation(problem) if stage.required]  # no first-horizon solve (docstring)
     passive_parameters = ca.MX.sym("passive_parameters", len(PASSIVE_PARAMETERS))
     initial_design = ca.MX.sym("initial_design", len(DESIGN_PARAMETERS))
     vehicle = ca.vertcat(*[passive_parameters[PASSIVE_PARAMETERS.index(v)] for v in VEHICLE_PARAMETERS])

@@ -153,21 +153,48 @@ class _Progress(ca.Callback):
 
 @dataclass(frozen=True)
 class Stage:
-    """One level of the continuation: a mesh and the smoothing widths solved on it, in turn."""
+    """One level of the continuation: a mesh and the smoothing widths solved on it, in turn.
+
+    ``horizon`` > 0 solves only the first ``horizon`` seconds of every road; such a
+    stage is not ``required``: if it fails, the next stage starts from the design
+    it was given, and the result's success does not depend on it.
+    """
 
     label: str
     intervals_per_second: float
     widths: tuple[float, ...]
+    horizon: float = 0.0
+    required: bool = True
 
 
 def continuation(problem: Problem) -> tuple[Stage, ...]:
-    """The continuation of the module notes: the coarse mesh at the first width, then the
-    final mesh at every width. Shared by :func:`identify` and the exported identification."""
+    """The continuation of the module notes: the first seconds of every road
+    (``continuation.first_horizon``, when it is at most a quarter of the horizon) on the
+    first mesh at the first width, the coarse mesh at the first width, then the final
+    mesh at every width. Shared by :func:`identify` and the exported identification
+    (which leaves out the first-horizon stage)."""
     widths = tuple(float(e) for e in problem.eps_schedule)
     final = float(problem.mesh.intervals_per_second)
     coarse = float(problem.mesh.coarse_intervals_per_second)
     plan = [Stage("coarse", coarse, widths[:1])] if 0 < coarse < final else []
-    return (*plan, Stage("final", final, widths))
+    plan.append(Stage("final", final, widths))
+    first = problem.continuation.first_horizon
+    if problem.continuation.applies(problem.horizon):
+        plan.insert(0, Stage(f"first {first:g} s", plan[0].intervals_per_second, widths[:1], horizon=first,
+                             required=False))
+    return tuple(plan)
+
+
+def stage_problem(problem: Problem, stage: Stage) -> Problem:
+    """The problem a stage solves: ``problem`` itself, or for a first-horizon stage its first
+    ``stage.horizon`` seconds, with the problem's Hessian, no exact retry and at most
+    ``solver.gauss_newton_max_iter`` iterations: the stage only finds a start, so a
+    failure costs those iterations and no more."""
+    if stage.horizon <= 0:
+        return problem
+    budget = min(problem.solver.max_iter, problem.solver.gauss_newton_max_iter)
+    return problem.with_options(horizon=stage.horizon, solver={"exact_retry": False, "max_iter": budget},
+                                continuation={"first_horizon": 0.0})
 
 
 #: Ipopt options of every identification beside the problem's settings. ``fast_step_computation``:
@@ -314,6 +341,7 @@ def _solve_level(
     docs/performance.md); both attempts are kept in the record.
     """
     tick = time.perf_counter()
+    problem = stage_problem(problem, stage)
     transcription, progress, solvers = _LEVELS.take(problem, stage, cars, printer)
     start = transcription.start(design, eps=stage.widths[0])
     start["initial_infeasibility"] = transcription.infeasibility(start["x0"], start["p"])
@@ -357,7 +385,7 @@ class _LevelCache:
     threads never share a solver.
     """
 
-    def __init__(self, size: int = 2) -> None:
+    def __init__(self, size: int = 4) -> None:
         import threading
 
         self.size = size
@@ -489,29 +517,40 @@ def _identify_once(
     plan = continuation(problem)
     clock["build"] += time.perf_counter() - tick
     design, stages, records, infeasibility, level = guess, [], [], [], None
+    solved, redone, first_note = 0, [], ""
     for stage in plan:
         level = _solve_level(problem, stage, design, cars, printer, prefix, clock)
         stages += level.stages
         records += level.records
         infeasibility.append(level.start["initial_infeasibility"])
+        converged = level.stages[-1]["success"]
+        if not stage.required:  # a first-horizon stage: its design starts the next one if it converged
+            used = "its design started the full horizon" if converged else "the full horizon started from the guess"
+            first_note = (f"; the first {stage.horizon:g} s of every road solved first: "
+                          f"{level.stages[-1]['status']} in {sum(s['iterations'] for s in level.stages)} iterations, "
+                          f"{used}")
+            if not converged:
+                continue
+        else:
+            solved += sum(s["success"] for s in level.stages)  # a failed Gauss-Newton attempt redone exactly counts once
+            redone += [s["stage"] for s in level.stages if not s["success"]]
         design = level.transcription.design_of(np.array(level.solution["x"]))[1]
-        if not level.stages[-1]["success"]:
+        if not converged:
             break
     transcription, solution = level.transcription, level.solution
     final = np.array(solution["x"]).ravel()
     theta_value, design = transcription.design_of(final)
     last = stages[-1]
-    planned = sum(len(s.widths) for s in plan)
-    solved = sum(s["success"] for s in stages)  # a failed Gauss-Newton attempt redone exactly counts once
+    planned = sum(len(s.widths) for s in plan if s.required)
     success = last["success"] and solved == planned
     iterations = sum(s["iterations"] for s in stages)
     if success:
         message = f"Ipopt converged ({last['status']}) in {iterations} iterations over {planned} continuation stages"
-        redone = [s["stage"] for s in stages if not s["success"]]
         if redone:
             message += f" (Gauss-Newton did not converge in {', '.join(redone)}: redone with the exact Hessian)"
     else:
         message = f"Ipopt did not converge: {last['status']} in stage '{last['stage']}' ({solved} of {planned} solved)"
+    message += first_note
     p = np.concatenate([[last["eps"]], level.start["fixed"]])
     return IdentificationResult(
         success=success,

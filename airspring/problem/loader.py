@@ -40,6 +40,7 @@ from airspring.problem.schema import Field, Section, display_path, load_toml, re
 from airspring.registry import TABLE1_BOX, field, meaning, symbol
 from airspring.roads import JUMP_TOLERANCE, CsvRoad, road_from_spec
 from airspring.settings import (
+    ContinuationSettings,
     LimitSettings,
     MeshSettings,
     MultistartSettings,
@@ -152,6 +153,7 @@ VALIDATION_SECTION = section(ValidationSettings)
 MULTISTART_SECTION = section(MultistartSettings)
 LIMITS_SECTION = section(LimitSettings)
 OBJECTIVE_SECTION = section(ObjectiveSettings)
+CONTINUATION_SECTION = section(ContinuationSettings)
 
 PROBLEM_SECTION = Section(
     "problem",
@@ -171,6 +173,7 @@ PROBLEM_SECTION = Section(
         MULTISTART_SECTION,
         LIMITS_SECTION,
         OBJECTIVE_SECTION,
+        CONTINUATION_SECTION,
     ),
 )
 
@@ -550,6 +553,7 @@ def load_problem(path: str | Path | None = None) -> Problem:
         multistart=from_table(MultistartSettings, values["multistart"]),
         limits=from_table(LimitSettings, values["limits"]),
         objective=from_table(ObjectiveSettings, values["objective"]),
+        continuation=from_table(ContinuationSettings, values["continuation"]),
         air_spring_model=values["air_spring"]["model"],
     )
     check_size(problem)

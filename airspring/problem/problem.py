@@ -19,6 +19,7 @@ from airspring.errors import ProblemError
 from airspring.physics.gensys import DESIGN_PARAMETERS, VEHICLE_PARAMETERS
 from airspring.settings import (
     SETTINGS_TABLES,
+    ContinuationSettings,
     LimitSettings,
     MeshSettings,
     MultistartSettings,
@@ -259,6 +260,9 @@ class Problem:
         The weights of the objective's terms: the body displacement (the
         article's objective, weight 1 by default) and the ride quantities
         (W_k-weighted body acceleration, suspension travel, dynamic tyre load).
+    continuation : ContinuationSettings
+        The first solve on the first seconds of every road, whose design starts the
+        full horizon (:func:`airspring.fit.identification.continuation`).
     air_spring_model : {"gensys", "polytropic"}
         The air spring the design is identified for: GENSYS (model.md section 2,
         the article's) or the polytropic two-volume spring (section 8).
@@ -284,6 +288,7 @@ class Problem:
     limits: LimitSettings = field(default_factory=LimitSettings)
     objective: ObjectiveSettings = field(default_factory=ObjectiveSettings)
     air_spring_model: str = "gensys"
+    continuation: ContinuationSettings = field(default_factory=ContinuationSettings)
 
     def __post_init__(self) -> None:
         if self.air_spring_model not in AIR_SPRING_MODELS:
