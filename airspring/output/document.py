@@ -29,14 +29,21 @@ __all__ = ["result_document", "versions"]
 
 
 def versions() -> dict[str, str]:
-    """Versions of what produced a result."""
-    import matplotlib
+    """Versions of what produced a result. Matplotlib's is read from its installed metadata:
+    importing it here would cost the main process 0.25 s (the figures are drawn in the helper)."""
+    from importlib import metadata
 
+    try:
+        matplotlib = metadata.version("matplotlib")
+    except metadata.PackageNotFoundError:  # not installed as a distribution: ask the module
+        import matplotlib as module
+
+        matplotlib = module.__version__
     return {
         "airspring": __version__,
         "casadi": ca.__version__,
         "numpy": np.__version__,
-        "matplotlib": matplotlib.__version__,
+        "matplotlib": matplotlib,
         "python": platform.python_version(),
     }
 

@@ -30,11 +30,19 @@ def envelope(time: np.ndarray, values: np.ndarray, max_points: int = MAX_POINTS)
     if time.size <= max_points:
         return time, values
     edges = np.linspace(0, time.size, buckets + 1).astype(int)
-    keep = [0, time.size - 1]
-    for a, b in zip(edges[:-1], edges[1:]):
-        if b > a:
-            keep += [a + int(np.argmin(values[a:b])), a + int(np.argmax(values[a:b]))]
-    index = np.unique(keep)
+    edges = edges[np.concatenate([np.diff(edges) > 0, [True]])]  # no empty bucket
+    starts = edges[:-1]
+    # each bucket's extremes at once: reduceat over the buckets, then the first index of each
+    # extreme inside its bucket (argmin and argmax pick the first too)
+    lowest = np.minimum.reduceat(values, starts)
+    highest = np.maximum.reduceat(values, starts)
+    bucket = np.repeat(np.arange(starts.size), np.diff(edges))
+    positions = np.arange(time.size)
+    first_low = np.full(starts.size, time.size)
+    first_high = np.full(starts.size, time.size)
+    np.minimum.at(first_low, bucket[values == lowest[bucket]], positions[values == lowest[bucket]])
+    np.minimum.at(first_high, bucket[values == highest[bucket]], positions[values == highest[bucket]])
+    index = np.unique(np.concatenate([[0, time.size - 1], first_low, first_high]))
     return time[index], values[index]
 
 
