@@ -178,3 +178,44 @@ def test_transcription_derivatives_equal_the_plain_nlp() -> None:
     multipliers = np.random.default_rng(2).standard_normal(plain.n_g)
     _assert_same(assembled.exact_hessian()(start["x0"], start["p"], 0.7, multipliers),
                  own(start["x0"], start["p"], 0.7, multipliers))
+
+
+@pytest.mark.parametrize("variant", ["article", "static load", "polytropic", "ride terms", "measured"])
+def test_the_nlp_jacobian_and_gauss_newton_hessian_equal_casadis_own(variant: str) -> None:
+    """What nlpsol is given (:meth:`Transcription.constraint_jacobian`, :meth:`Transcription.gauss_newton`,
+    both assembled from per-road pieces) against CasADi's AD of the whole NLP, off the march's start
+    (states and design perturbed, so that nothing cancels), on the article's problem over 2 s."""
+    from airspring.fit.identification import models, solver_options
+    from airspring.fit.transcription import Transcription
+    from airspring.problem.problem import MeasuredTarget, RoadCase
+
+    problem = load_problem(PAPER).with_options(horizon=2.0)
+    problem = {
+        "article": problem,
+        "static load": problem.with_options(static_load=True),
+        "polytropic": problem.with_options(air_spring_model="polytropic"),
+        "ride terms": problem.with_options(objective={"weighted_acceleration": 0.5, "suspension_travel": 0.2}),
+        "measured": problem.with_options(roads=tuple(
+            RoadCase(case.name, case.road, case.weight,
+                     MeasuredTarget(np.linspace(0, 2, 301), 0.02 * np.sin(7 * np.linspace(0, 2, 301)), source="test"))
+            for case in problem.roads)),
+    }[variant]
+    passive, air = models(problem)
+    transcription = Transcription(problem, intervals_per_second=40.0, passive_model=passive, air_model=air)
+    start = transcription.start(problem.design.initial, eps=1e-3)
+    rng = np.random.default_rng(5)
+    x = start["x0"] * (1.0 + 0.02 * rng.standard_normal(start["x0"].size))
+    x[: transcription.n_theta] = rng.uniform(0.1, 0.9, transcription.n_theta)
+    nlp = transcription.nlp
+    given = transcription.constraint_jacobian()
+    assert solver_options(problem, transcription)["jac_g"] is not None
+    g, jacobian = given(x, start["p"])
+    own = ca.Function("own", [nlp["x"], nlp["p"]], [nlp["g"], ca.jacobian(nlp["g"], nlp["x"])])(x, start["p"])
+    np.testing.assert_array_equal(np.array(g), np.array(own[0]))
+    assert jacobian.sparsity() == own[1].sparsity()
+    _assert_same(jacobian, own[1])
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", transcription.n_g)
+    hessian = ca.Function("h", [nlp["x"], nlp["p"], lam_f, lam_g], [ca.triu(lam_f * ca.hessian(nlp["f"], nlp["x"])[0])])
+    multipliers = rng.standard_normal(transcription.n_g)
+    _assert_same(transcription.gauss_newton(0.0)(x, start["p"], 0.7, multipliers),
+                 hessian(x, start["p"], 0.7, multipliers))

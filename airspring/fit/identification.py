@@ -218,9 +218,13 @@ def ipopt_options(problem: Problem, transcription: Transcription) -> dict[str, A
 
 
 def solver_options(problem: Problem, transcription: Transcription, **extra: Any) -> dict[str, Any]:
-    """``casadi.nlpsol``'s options: Ipopt's and, by default, the Gauss-Newton Hessian
+    """``casadi.nlpsol``'s options: Ipopt's, the constraint Jacobian
+    (:meth:`Transcription.constraint_jacobian`) and, by default, the Gauss-Newton Hessian
     (:meth:`Transcription.gauss_newton`). Shared by :func:`identify` and the export."""
     options: dict[str, Any] = {"ipopt": ipopt_options(problem, transcription), "print_time": False, **extra}
+    jacobian = getattr(transcription, "constraint_jacobian", None)  # the full car's transcription has none
+    if jacobian is not None and (function := jacobian()) is not None:
+        options["jac_g"] = function
     if problem.solver.hessian == "gauss-newton":
         options["hess_lag"] = transcription.gauss_newton(problem.solver.hessian_regularisation)
     elif (exact := transcription.exact_hessian()) is not None:

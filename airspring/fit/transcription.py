@@ -231,13 +231,16 @@ class Transcription:
         self.assembled_jacobian = assembled_jacobian
         # per road: the plain builder, its arguments, the call's and the position among the constraints
         self._collocation: list[tuple[Any, tuple, tuple, int]] = []
+        # per road: the constraint Function, its call's arguments, its position among the
+        # constraints and its first column in x (constraint_jacobian)
+        self._road_calls: list[tuple[ca.Function, tuple, int, int]] = []
         starts: list[Any] = []
 
         theta = ca.MX.sym("theta", self.n_theta)
         eps = ca.MX.sym("eps")
         vehicle = ca.MX.sym("vehicle", len(VEHICLE_PARAMETERS))
         scale = ca.MX.sym("scale", n_x)
-        coefficient_scale = ca.MX.sym("coefficient_scale", len(self.carried_names))
+        coefficient_scale = self._coefficient_scale = ca.MX.sym("coefficient_scale", len(self.carried_names))
         design = problem.design.from_unit(theta)
         design_scaled = self.response(design) / coefficient_scale
 
@@ -261,9 +264,12 @@ class Transcription:
             p = ca.vertcat(carried * ca.repmat(coefficient_scale, 1, n), ca.repmat(vehicle, 1, n))
             jumps = data.mesh.jump_before[None, :]
             road = (air_model, scheme, data.mesh.length, data.inputs, jumps, f"{label}_collocation")
-            self._collocation.append((plain_builder, road, (first, points, p, eps, scale), len(constraints)))
+            call = (first, points, p, eps, scale)
+            self._collocation.append((plain_builder, road, call, len(constraints)))
+            road_function = constraint_builder(*road)
+            self._road_calls.append((road_function, call, len(constraints), offset))
             constraints += [
-                constraint_builder(*road)(first, points, p, eps, scale),
+                road_function(*call),
                 ca.vec(carried[:, 1:] - carried[:, :-1]),
                 carried[:, 0] - design_scaled,
             ]
@@ -303,17 +309,19 @@ class Transcription:
         parameters = ca.vertcat(eps, fixed_parameters)
         if self.ride_terms:
             # each ride term in the units of the body displacement's mean square on its road
-            objective = sum(
+            road_objectives = [
                 w * (term_weights["body_displacement"] * displacement
                      + sum(term_weights[t] * data.target_mean_square / data.term_mean_squares[t] * value
                            for t, value in zip(self.ride_terms, terms)))
-                for w, displacement, terms, data in zip(weights, mean_squares, term_mean_squares, self.roads))
+                for w, displacement, terms, data in zip(weights, mean_squares, term_mean_squares, self.roads)]
             self.term_mean_squares = ca.Function(
                 "term_mean_squares", [x, parameters],
                 [ca.vertcat(*[ca.vertcat(*terms) for terms in term_mean_squares])])
         else:
-            objective = sum(w * term for w, term in zip(weights, mean_squares))
-        self.nlp = {"x": x, "p": parameters, "f": objective, "g": g}
+            road_objectives = [w * term for w, term in zip(weights, mean_squares)]
+        # each road's share of the objective depends on that road's start and points only
+        self._road_objectives = road_objectives
+        self.nlp = {"x": x, "p": parameters, "f": sum(road_objectives), "g": g}
         self.n_x_nlp, self.n_g = int(x.numel()), int(g.numel())
         self.bounds = ca.Function("bounds", [scale], [ca.vertcat(*lower), ca.vertcat(*upper)])
         self.constraint_function = ca.Function("g", [x, parameters], [g])
@@ -336,13 +344,59 @@ class Transcription:
         """
         x, p = self.nlp["x"], self.nlp["p"]
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
-        hessian = ca.hessian(self.nlp["f"], x)[0]
+        # block diagonal: each road's share differentiated with respect to its own start and points
+        # (its carried parameters and the design do not enter the objective), 0.08 s against
+        # 0.19 s for the Hessian of the whole objective with respect to x (article's case)
+        blocks = [ca.MX(self.n_theta, self.n_theta)]
+        for objective, (_, (first, points, *_), _, _), (_, n) in zip(self._road_objectives, self._road_calls,
+                                                                      self.blocks):
+            blocks.append(ca.hessian(objective, ca.vertcat(ca.vec(first), ca.vec(points)))[0])
+            carried = len(self.carried_names) * n
+            blocks.append(ca.MX(carried, carried))
+        hessian = ca.diagcat(*blocks)
         if regularisation > 0:  # on the design's entries only (a dense diagonal of zeros costs 0.15 s to build)
             rows = list(range(self.n_theta))
             hessian = hessian + ca.DM.triplet(rows, rows, [regularisation * self.reference] * self.n_theta,
                                               self.n_x_nlp, self.n_x_nlp)
         return ca.Function("gauss_newton", [x, p, lam_f, lam_g], [ca.triu(lam_f * hessian)],
                            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+
+    def constraint_jacobian(self) -> ca.Function | None:
+        """The constraints and their Jacobian, ``(x, p) -> (g, jac_g_x)``, for nlpsol's ``jac_g``;
+        None without the assembled Jacobian (CasADi then makes its own).
+
+        Each road's rows are its assembled Jacobian (:mod:`airspring.fit.constraints`)
+        with respect to its start, points and parameters, the parameters' columns
+        narrowed to the carried ones and scaled as ``p`` scales them, placed at the
+        road's columns of ``x``; the few other rows (the ties of the carried
+        parameters, the static load) by CasADi's AD. The same matrix as CasADi's own
+        ``jac_g`` of the NLP (the tests compare them entry by entry), built without
+        differentiating the whole graph: ``nlpsol`` took 0.31 s on the article's
+        case against 0.08 s with this one.
+        """
+        if not self.assembled_jacobian:
+            return None
+        x, n_columns = self.nlp["x"], self.n_x_nlp
+        n_carried = len(self.carried_names)
+        blocks = list(self._constraints)
+        for function, call, position, offset in self._road_calls:
+            first, points, parameters = call[:3]
+            n_p, n = parameters.shape
+            jac_first, jac_points, jac_parameters = function.jacobian()(*call, ca.MX(function.sparsity_out(0)))[:3]
+            carried = [i + k * n_p for k in range(n) for i in range(n_carried)]  # vec(p) entries that are x's
+            jac_carried = ca.mtimes(jac_parameters[:, carried], ca.diag(ca.repmat(self._coefficient_scale, n, 1)))
+            rows = jac_first.shape[0]
+            after = n_columns - offset - first.numel() - points.numel() - n_carried * n
+            blocks[position] = ca.horzcat(ca.MX(rows, offset), jac_first, jac_points, jac_carried, ca.MX(rows, after))
+        placed = {position for _, _, position, _ in self._road_calls}
+        others = [index for index in range(len(blocks)) if index not in placed]
+        if others:  # differentiated together: one pass over x instead of one per piece
+            sizes = np.cumsum([0] + [blocks[index].numel() for index in others]).tolist()
+            pieces = ca.vertsplit(ca.jacobian(ca.vertcat(*[blocks[index] for index in others]), x), sizes)
+            for index, piece in zip(others, pieces):
+                blocks[index] = piece
+        return ca.Function("jac_g", [x, self.nlp["p"]], [self.nlp["g"], ca.vertcat(*blocks)], ["x", "p"],
+                           ["g", "jac_g_x"])
 
     def exact_hessian(self) -> ca.Function | None:
         """The exact Hessian of the Lagrangian for Ipopt's ``hess_lag``, or None to let CasADi make it.
