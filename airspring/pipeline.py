@@ -294,7 +294,7 @@ def run(
         remove_stale_temporaries(folder, output_names(problem) + ["multistart.json"])
     helper = None if options.multistart else helper_process()
     try:
-        report = _run(problem, options, folder, printer, progress, helper)
+        report, drawn = _run(problem, options, folder if write else None, printer, progress, helper)
         if report.result is not None:
             report.document["failures"] = report.failures
         if write and report.multistart is not None:
@@ -304,7 +304,8 @@ def run(
         if write and report.result is not None:
             from airspring.output.files import write_outputs
 
-            report.problems += write_outputs(folder, report.result, report.checks, report.document, executor=helper)
+            report.problems += write_outputs(folder, report.result, report.checks, report.document, executor=helper,
+                                             drawn=drawn)
         return report
     finally:
         if helper is not None:
@@ -326,8 +327,33 @@ def _after_fit(report: RunReport, part: str, compute: Callable[[], Any]) -> Any:
         return None
 
 
+def _helper_tasks(problem: Problem) -> list[Any]:
+    """The check's runs the helper makes after the solve (their simulators built during it): the
+    exact runs, from which it draws the figures, and the other air-spring model on the check
+    roads; the rest (the smooth runs, the other model on the fitted roads) are made here.
+    Measured on the article's case: 1.5 to 1.7 s either side."""
+    from airspring.analysis.validation import check_tasks
+
+    checked = {road.name for road in problem.checks}
+    return [task for task in check_tasks(problem)
+            if task[1:] == ("exact", None) or (task[2] is not None and task[0] in checked)]
+
+
+class _Runs:
+    """The exact runs of an :func:`~airspring.output.files.exact_runs_and_figures` future, as
+    :func:`~airspring.analysis.validation.validate_result` waits for them."""
+
+    def __init__(self, future: Any) -> None:
+        self.future = future
+
+    def result(self) -> Any:
+        return self.future.result()[0]
+
+
 def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Callable[[str], None] | None,
-         progress: Callable[[int, int, float | None, int], None] | None, helper: Any) -> RunReport:
+         progress: Callable[[int, int, float | None, int], None] | None, helper: Any) -> tuple[RunReport, Any]:
+    """The run; with ``folder`` (outputs to be written) and a helper, also the future of the
+    figures the helper draws from the exact runs while this process makes the others."""
     from airspring.analysis.validation import reference_simulations, validate_result
     from airspring.errors import AirspringError
     from airspring.fit.identification import identify
@@ -336,6 +362,10 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
     references = helper.submit(reference_simulations, problem) if helper is not None else None
     if helper is not None:
         helper.submit(_warm_up)
+        if folder is not None:  # the helper's share of the check, built while Ipopt solves
+            from airspring.analysis.validation import prepare_air_simulations
+
+            helper.submit(prepare_air_simulations, problem, float(problem.eps_schedule[-1]), _helper_tasks(problem))
     report = RunReport(result=None)
     if options.multistart:
         from airspring.fit.multistart import multistart
@@ -352,7 +382,7 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
             problem_file=options.problem_file,
         )
         if report.interrupted or report.multistart.best is None:
-            return report
+            return report, None
         report.result = report.multistart.best
     else:
         try:
@@ -363,6 +393,13 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
                                       f"{given_text(problem)}") from error
     result = report.result
     clock = time.perf_counter()
+    drawn = elsewhere = None
+    if helper is not None and folder is not None:
+        from airspring.output.files import exact_runs_and_figures
+
+        tasks = _helper_tasks(problem)
+        drawn = helper.submit(exact_runs_and_figures, Path(folder), result, tasks)
+        elsewhere = (tasks, _Runs(drawn))
     known = None
     if references is not None:
         try:
@@ -370,7 +407,8 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
         except Exception:  # the helper is gone (killed, out of memory): simulate here instead
             known = None
     try:
-        report.checks = validate_result(result, references=known, executor=helper)
+        report.checks = (validate_result(result, references=known, elsewhere=elsewhere) if elsewhere is not None
+                         else validate_result(result, references=known, executor=helper))
         report.timing = {**result.timing, "validate": time.perf_counter() - clock}
         report.document = result_document(result, report.checks, report.timing)
     except Exception as error:  # unforeseen, after the fit: keep the fit, say what failed
@@ -418,4 +456,4 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
             report.document["equivalent"].append(entry)
     if report.multistart is not None:
         report.document["multistart"] = {k: v for k, v in report.multistart.to_dict().items() if k != "outcomes"}
-    return report
+    return report, drawn

@@ -373,6 +373,34 @@ def test_a_check_road_the_integrator_cannot_follow_keeps_the_fit(capsys, tmp_pat
 
 
 @pytest.mark.slow
+def test_a_helper_killed_after_the_solve_costs_nothing(capsys, tmp_path, monkeypatch):
+    """The helper process dies while it makes the exact runs and the figures (as when the
+    system kills it): this process makes them itself, and the run is whole and a success."""
+    import os
+
+    import airspring.output.files as files
+
+    def killed(*arguments):
+        os._exit(9)
+
+    monkeypatch.setattr(files, "exact_runs_and_figures", killed)  # the forked helper inherits it
+    problem = tmp_path / "p.toml"
+    problem.write_text(SHORT + RANDOM_CHECK)
+    out = tmp_path / "out"
+    code, stdout, stderr = call(capsys, str(problem), "--out", str(out), "--quiet")
+    assert code == 0, stderr
+    document = strict_json(out / "result.json")
+    assert document["success"] is True and document["validation"]["passed"] is True
+    assert document["failures"] == []
+    for name in [road["name"] for road in document["roads"]] + ["random"]:
+        assert_complete_csv(out / f"{name}.csv", rows=2001)
+        assert (out / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "overview.png").read_bytes()[:4] == b"\x89PNG"
+    for road in document["roads"]:
+        assert road["validation"]["max_collocation_gap"] < 5e-4
+
+
+@pytest.mark.slow
 def test_an_unforeseen_error_after_the_solve_keeps_the_fit(capsys, short, tmp_path, monkeypatch):
     """Whatever fails after the solve (here the whole integrator check, as a zero target's
     ZeroDivisionError did), result.json keeps the fit and says what failed; exit 1, one line."""

@@ -38,3 +38,31 @@ def test_envelope_keeps_each_buckets_first_extremes(size, shape):
     np.testing.assert_array_equal(thinned[1], expected[1])
     assert thinned[1].max() == values.max() and thinned[1].min() == values.min()
     assert thinned[0].size <= 2002
+
+
+def test_csv_table_is_the_row_by_row_text():
+    """The one-format table of a road's CSV (airspring.output.files.table_text) is what csv.writer
+    writes cell by cell with format(v, ".9g"); a non-finite value leaves its cell empty."""
+    import csv
+    import io
+
+    from airspring.output.files import table_text
+
+    rng = np.random.default_rng(3)
+    columns = [rng.standard_normal(50) * 10.0 ** rng.integers(-300, 300, 50) for _ in range(5)]
+    columns.append(np.array([0.0, -0.0, 1.0, -1.0, 1e-310, 123456789.0, 1234567891.0] * 7 + [2.5]))
+
+    def cell_by_cell(values):
+        buffer = io.StringIO()
+        writer = csv.writer(buffer, lineterminator="\n")
+        for row in zip(*[[format(v, ".9g") if np.isfinite(v) else "" for v in column.tolist()]
+                         if column is not None else [""] * 50 for column in values]):
+            writer.writerow(row)
+        return buffer.getvalue()
+
+    assert table_text(columns, 50) == cell_by_cell(columns)
+    holed = [column.copy() for column in columns]
+    holed[2][[3, 7]] = [np.nan, np.inf]
+    assert table_text(holed, 50) == cell_by_cell(holed)
+    assert table_text([columns[0], None], 50) == cell_by_cell([columns[0], None])
+    assert ",," in table_text(holed, 50) and "nan" not in table_text(holed, 50)

@@ -441,3 +441,48 @@ def test_tabulated_random_road_leaves_the_response_unchanged(monkeypatch):
     monkeypatch.setattr(RoadShape, "tabulate", lambda self, times: None)
     summed = simulate(model, values, road, times=times)["body_displacement"]
     assert np.max(np.abs(tabulated - summed)) < 1e-9
+
+
+def test_a_simulator_is_built_once_and_kept(monkeypatch):
+    """simulate() keeps what it built for the next run of the same model, road, grid and
+    options (prepare_simulation builds it ahead); a rebuilt model is the same model; another
+    width, tolerance or road is another simulator. Kept or not, the run is the same."""
+    import airspring.analysis.simulation as simulation
+    from airspring.analysis.simulation import prepare_simulation
+    from airspring.physics.polytropic import build_polytropic_quarter_car, prepare_polytropic, simulate_polytropic
+
+    built = []
+    real = simulation.simulator_function
+
+    def counting(*arguments, **options):
+        built.append(options["name"])
+        return real(*arguments, **options)
+
+    monkeypatch.setattr(simulation, "simulator_function", counting)
+    monkeypatch.setattr(simulation, "_SIMULATORS", {})
+    times = np.linspace(0.0, 1.5, 301)
+    tolerances = {"reltol": 1e-8, "abstol": 1e-10}
+    first = simulate(build_passive_quarter_car(), PASSIVE, Square(), times=times, tolerances=tolerances)
+    again = simulate(build_passive_quarter_car(), PASSIVE, Square(), times=times, tolerances=tolerances)
+    assert len(built) == 1
+    for name in first.states:
+        np.testing.assert_array_equal(first[name], again[name])
+    simulate(build_passive_quarter_car(), PASSIVE, Square(), times=times, tolerances={"reltol": 1e-7, "abstol": 1e-9})
+    simulate(build_passive_quarter_car(), PASSIVE, Square(amplitude=0.05), times=times, tolerances=tolerances)
+    simulate(build_passive_quarter_car(smoothing="smooth"), PASSIVE, Square(), times=times, tolerances=tolerances)
+    assert len(built) == 4
+    # built ahead: the run itself builds nothing, and gives what a cold build gives
+    from reference import INTERIOR_DESIGN
+
+    car = build_polytropic_quarter_car(smoothing="exact")
+    parameters = {**INTERIOR_DESIGN, **{k: PASSIVE[k] for k in car.parameters if k in PASSIVE}}
+    parameters = {k: parameters[k] for k in car.parameters}
+    prepare_polytropic(car, Sine(), times=times, tolerances=tolerances)
+    prepare_simulation(build_air_quarter_car(), Sine(), times=times, tolerances=tolerances)
+    count = len(built)
+    warm = simulate_polytropic(car, parameters, Sine(), times=times, tolerances=tolerances)
+    assert len(built) == count
+    monkeypatch.setattr(simulation, "_SIMULATORS", {})
+    cold = simulate_polytropic(car, parameters, Sine(), times=times, tolerances=tolerances)
+    assert len(built) > count
+    np.testing.assert_array_equal(warm["body_displacement"], cold["body_displacement"])

@@ -34,7 +34,8 @@ import numpy as np
 from airspring.errors import ParameterError, SolveError
 from airspring.physics.model import Model
 
-__all__ = ["Trajectory", "simulate", "simulator_function", "RoadShape", "DEFAULT_TOLERANCES", "remember_road_samples"]
+__all__ = ["Trajectory", "simulate", "simulator_function", "RoadShape", "DEFAULT_TOLERANCES", "remember_road_samples",
+           "prepare_simulation"]
 
 #: CVODES options: tight tolerances, and room for the steps a 20 s road needs
 #: between two output times at them (the default 10000 is not enough).
@@ -376,6 +377,62 @@ def _time_grid(times: Sequence[float] | np.ndarray | None, duration: float | Non
     return grid
 
 
+#: The simulators :func:`simulate` built last in this process, by what they are built from
+#: (:func:`_simulator_key`): building one costs 0.04 to 0.08 s, about as much as a 20 s run.
+_SIMULATORS: dict[tuple, ca.Function] = {}
+_SIMULATORS_SIZE = 24
+
+
+def _simulator_key(model: Model, road: Any, grid: np.ndarray, options: Mapping[str, Any], width: float) -> tuple | None:
+    """What a simulator of :func:`simulate` is made of: the model's functions (serialised, so
+    two builds of one model are one), the road (None if it cannot be hashed: not kept), the
+    grid, the integrator's options and the width."""
+    import hashlib
+
+    try:
+        hash(road)
+        settings = tuple(sorted(options.items()))
+        hash(settings)
+    except TypeError:
+        return None
+    digest = hashlib.sha256(grid.tobytes())
+    for function in (model.rhs_eps, model.output_function_eps, model.jump_function):
+        digest.update(function.serialize().encode())
+    names = (model.name, model.states, model.inputs, model.parameters, model.outputs)
+    return names, road, grid.size, digest.hexdigest(), settings, float(width)
+
+
+def _simulator(model: Model, road: Any, grid: np.ndarray, options: Mapping[str, Any], width: float) -> ca.Function:
+    """:func:`simulator_function` for :func:`simulate`, kept for the next run of the same."""
+    key = _simulator_key(model, road, grid, options, width)
+    if key is not None and key in _SIMULATORS:
+        return _SIMULATORS[key]
+    function = simulator_function(model, road, grid, name=f"{model.name}_simulate", tolerances=options, eps=width,
+                                  initial_state_input=True)
+    if key is not None:
+        _SIMULATORS[key] = function
+        while len(_SIMULATORS) > _SIMULATORS_SIZE:
+            _SIMULATORS.pop(next(iter(_SIMULATORS)))
+    return function
+
+
+def prepare_simulation(
+    model: Model,
+    road: Any,
+    *,
+    times: Sequence[float] | np.ndarray | None = None,
+    duration: float | None = None,
+    eps: float | None = None,
+    tolerances: Mapping[str, float] | None = None,
+) -> None:
+    """Build the simulator :func:`simulate` would use for these arguments and keep it, without
+    integrating: a process that will simulate later (the pipeline's helper, while Ipopt
+    solves) builds ahead."""
+    grid = _time_grid(times, duration)
+    width = float(model.settings.get("eps", 1e-3) if eps is None else eps)
+    _simulator(model, road, grid, {**DEFAULT_TOLERANCES, **(tolerances or {})}, width)
+
+
 def simulate(
     model: Model,
     parameters: Mapping[str, float],
@@ -434,8 +491,7 @@ def simulate(
             )
     options = {**DEFAULT_TOLERANCES, **(tolerances or {})}
     shape = RoadShape(road)
-    function = simulator_function(model, road, grid, name=f"{model.name}_simulate", tolerances=options, eps=width,
-                                  initial_state_input=True)
+    function = _simulator(model, road, grid, options, width)
     try:
         result = function(*p, *shape.values().values(), state)
     except RuntimeError as error:

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -41,6 +41,11 @@ __all__ = [
     "reference_simulations",
     "air_simulation",
     "validation_passed",
+    "exact_runs",
+    "exact_checks",
+    "air_runs",
+    "check_tasks",
+    "prepare_air_simulations",
     "fit_metrics",
     "NRMSE_AGREEMENT",
     "AIR_MODELS",
@@ -138,21 +143,135 @@ def _attempt(road: str, car: str, simulation: Any, *arguments: Any) -> Trajector
         return IntegratorFailure(road, car, str(error))
 
 
+#: The last problems' reference simulations in this process (:func:`reference_simulations`).
+_REFERENCES: dict[bytes, dict[str, Any]] = {}
+
+
+def _problem_key(problem: Any) -> bytes:
+    import hashlib
+    import pickle
+
+    return hashlib.sha256(pickle.dumps(problem)).digest()
+
+
 def reference_simulations(problem: Any) -> dict[str, Trajectory | IntegratorFailure]:
     """The passive car on every road a model target is compared on (fitted roads without a
     measured target, and the check roads), by CVODES on the exact model and road.
 
     It does not depend on the fit, so :func:`airspring.pipeline.run` computes it
-    on the second core while Ipopt solves. A road the integrator cannot follow
-    maps to an :class:`IntegratorFailure`.
+    on the second core while Ipopt solves; the process keeps the last two
+    problems' (the helper draws the figures against them later). A road the
+    integrator cannot follow maps to an :class:`IntegratorFailure`.
     """
+    key = _problem_key(problem)
+    if key in _REFERENCES:
+        return dict(_REFERENCES[key])
     times = sample_grid(problem.horizon, problem.validation.sample_step)
     passive = build_passive_quarter_car(smoothing="exact")
 
     def one(road: Any) -> Trajectory:
         return simulate(passive, problem.passive_parameters, road, times=times, tolerances=problem.validation.tolerances)
 
-    return {name: _attempt(name, "passive", one, road) for name, road, measured in _roads(problem) if measured is None}
+    found = {name: _attempt(name, "passive", one, road) for name, road, measured in _roads(problem) if measured is None}
+    _REFERENCES[key] = found
+    while len(_REFERENCES) > 2:
+        _REFERENCES.pop(next(iter(_REFERENCES)))
+    return dict(found)
+
+
+Task = tuple[str, str, "str | None"]
+
+
+def check_tasks(problem: Any) -> list[Task]:
+    """Every air-car run of the check, ``(road, "exact" or "smooth", model or None)``: the exact
+    model on every road, the smooth one on the fitted roads, the other air-spring model on every road."""
+    other = next(m for m in AIR_MODELS if m != problem.air_spring_model)
+    names = [name for name, _, _ in _roads(problem)]
+    return ([(name, "exact", None) for name in names] + [(case.name, "smooth", None) for case in problem.roads]
+            + [(name, "exact", other) for name in names])
+
+
+def air_runs(result: IdentificationResult, tasks: Sequence[Task]) -> dict[Task, Trajectory | IntegratorFailure]:
+    """The runs ``tasks`` (:func:`check_tasks`) at the identified design, each a Trajectory or the
+    reason it failed."""
+    problem, eps = result.problem, _final_eps(result)
+    return {task: _attempt(task[0], _car_text(task), air_simulation, problem, result.design, task[0], task[1], eps,
+                           task[2]) for task in tasks}
+
+
+def exact_runs(result: IdentificationResult) -> dict[str, Trajectory | IntegratorFailure]:
+    """The air car, exact model, at the identified design on every road (fitted, then check
+    roads): the integrator's runs the check and the figures are made of."""
+    tasks = [(name, "exact", None) for name, _, _ in _roads(result.problem)]
+    return {task[0]: run for task, run in air_runs(result, tasks).items()}
+
+
+def exact_checks(result: IdentificationResult, runs: Mapping[str, Any],
+                 references: Mapping[str, Any] | None = None) -> tuple[RoadValidation, ...]:
+    """:func:`validate_result`'s checks from the exact runs alone (:func:`exact_runs`): every
+    field but ``resimulated``, ``ride`` and ``smoothing_effect`` (None here), which need the
+    other runs. What the figures are drawn from."""
+    problem = result.problem
+    references = reference_simulations(problem) if references is None else references
+    times = sample_grid(problem.horizon, problem.validation.sample_step)
+    fits = {fit.name: fit for fit in result.roads}
+    return tuple(_check(problem, times, name, fits.get(name), measured, runs[name],
+                        references.get(name) if measured is None else None, None)
+                 for name, _, measured in _roads(problem))
+
+
+def _final_eps(result: IdentificationResult) -> float:
+    return float(result.stages[-1]["eps"])
+
+
+def _car_text(task: tuple[str, str, str | None]) -> str:
+    return f"air ({task[1]} model)" if task[2] is None else f"air ({task[2]}, {task[1]} model)"
+
+
+def _check(problem: Any, times: np.ndarray, name: str, fit: Any, measured: Any, air: Any, reference: Any,
+           smooth: Any) -> RoadValidation:
+    """One road's check from its runs: the air car's exact one, the passive reference (None for a
+    measured target) and the smooth one (None: not run, no ``smoothing_effect``)."""
+    failures = _failure_text([run for run in (reference, air, smooth) if isinstance(run, IntegratorFailure)])
+    if measured is None:
+        target_time = times
+        target = reference["body_displacement"] if isinstance(reference, Trajectory) else np.full(times.size, np.nan)
+    else:
+        inside = (measured.time >= 0.0) & (measured.time <= problem.horizon)
+        target_time, target = measured.time[inside], measured.body_displacement[inside]
+    if isinstance(air, IntegratorFailure) or isinstance(reference, IntegratorFailure):
+        return RoadValidation(
+            name=name, fitted=fit is not None, max_collocation_gap=None, passive_collocation_gap=None,
+            smoothing_effect=None, time=target_time, target=target,
+            air=None if isinstance(air, IntegratorFailure) else air,
+            rms_error=math.nan, nrmse=math.nan, max_error=math.nan, failure=failures,
+        )
+    z_air = air["body_displacement"]
+    passive_gap = None
+    if measured is None:
+        response = z_air
+        if fit is not None and fit.target is not None:
+            passive_gap = float(np.max(np.abs(fit.target.evaluate("body_displacement", times) - target)))
+    else:
+        response = np.interp(target_time, times, z_air)
+    metrics = fit_metrics(target_time, target, response)
+    gap = smoothing = None
+    if fit is not None:
+        gap = float(np.max(np.abs(fit.air.evaluate("body_displacement", times) - z_air)))
+        if isinstance(smooth, Trajectory):
+            smoothing = float(np.max(np.abs(smooth["body_displacement"] - z_air)))
+    return RoadValidation(
+        name=name,
+        fitted=fit is not None,
+        max_collocation_gap=gap,
+        passive_collocation_gap=passive_gap,
+        smoothing_effect=smoothing,
+        time=target_time,
+        target=target,
+        air=air,
+        failure=failures,
+        **metrics,
+    )
 
 
 def air_simulation(problem: Any, design: dict[str, float], name: str, smoothing: str, eps: float,
@@ -160,17 +279,42 @@ def air_simulation(problem: Any, design: dict[str, float], name: str, smoothing:
     """The air car at ``design`` on the road called ``name``, exact or smooth (width ``eps``):
     the problem's air-spring model, or ``model`` (``"gensys"`` or ``"polytropic"``). The
     polytropic car's domain is checked: a bag that bottoms out is a :class:`SolveError`."""
-    road = {n: r for n, r, _ in _roads(problem)}[name]
-    model = problem.air_spring_model if model is None else model
+    road, car, polytropic = _air_car(problem, name, smoothing, eps, model)
     times = sample_grid(problem.horizon, problem.validation.sample_step)
     parameters = {**design, **problem.vehicle_parameters}
-    if model == "polytropic":
-        from airspring.physics.polytropic import build_polytropic_quarter_car, simulate_polytropic
+    if polytropic:
+        from airspring.physics.polytropic import simulate_polytropic
 
-        car = build_polytropic_quarter_car(problem.constants, smoothing=smoothing, eps=eps)
         return simulate_polytropic(car, parameters, road, times=times, tolerances=problem.validation.tolerances)
-    car = build_air_quarter_car(problem.constants, smoothing=smoothing, eps=eps)
     return simulate(car, parameters, road, times=times, tolerances=problem.validation.tolerances)
+
+
+def _air_car(problem: Any, name: str, smoothing: str, eps: float, model: str | None) -> tuple[Any, Any, bool]:
+    """The road called ``name``, the air car :func:`air_simulation` simulates on it, and whether it
+    is the polytropic one."""
+    road = {n: r for n, r, _ in _roads(problem)}[name]
+    model = problem.air_spring_model if model is None else model
+    if model == "polytropic":
+        from airspring.physics.polytropic import build_polytropic_quarter_car
+
+        return road, build_polytropic_quarter_car(problem.constants, smoothing=smoothing, eps=eps), True
+    return road, build_air_quarter_car(problem.constants, smoothing=smoothing, eps=eps), False
+
+
+def prepare_air_simulations(problem: Any, eps: float, tasks: Sequence[Task]) -> None:
+    """Build ahead the simulators of ``tasks`` (:func:`check_tasks`) at the width ``eps``, so that
+    their :func:`air_runs` in this process only integrate. Nothing here depends on the design."""
+    from airspring.analysis.simulation import prepare_simulation
+    from airspring.physics.polytropic import prepare_polytropic
+
+    times = sample_grid(problem.horizon, problem.validation.sample_step)
+    for name, smoothing, model in tasks:
+        road, car, polytropic = _air_car(problem, name, smoothing, eps, model)
+        prepare = prepare_polytropic if polytropic else prepare_simulation
+        try:
+            prepare(car, road, times=times, tolerances=problem.validation.tolerances)
+        except AirspringError:  # the run itself will say what is wrong
+            pass
 
 
 def validate_result(
@@ -178,6 +322,7 @@ def validate_result(
     *,
     references: Mapping[str, Trajectory] | None = None,
     executor: Any = None,
+    elsewhere: tuple[Sequence[Task], Any] | None = None,
 ) -> tuple[RoadValidation, ...]:
     """Re-simulate the fitted roads and the check roads at the identified design.
 
@@ -188,18 +333,20 @@ def validate_result(
         :func:`reference_simulations` of the result's problem, if already computed.
     executor : concurrent.futures.Executor, optional
         Runs half of the simulations (the rest run here), so a second core shares the work.
+    elsewhere : (tasks, future or mapping), optional
+        Runs made elsewhere (the pipeline's helper, which draws the figures from
+        the exact runs meanwhile): the tasks (:func:`check_tasks`) and the future
+        of their :func:`air_runs`. The other runs are made here, then these are
+        waited for; if the future fails, they are made here too.
     """
     problem = result.problem
     times = sample_grid(problem.horizon, problem.validation.sample_step)
-    final_eps = float(result.stages[-1]["eps"])
+    final_eps = _final_eps(result)
     fits = {fit.name: fit for fit in result.roads}
     other = next(m for m in AIR_MODELS if m != problem.air_spring_model)
-    tasks = ([(name, "exact", None) for name, _, _ in _roads(problem)] + [(name, "smooth", None) for name in fits]
-             + [(name, "exact", other) for name, _, _ in _roads(problem)])
-    runs: dict[tuple[str, str, str | None], Trajectory | IntegratorFailure] = {}
-
-    def car(task: tuple[str, str, str | None]) -> str:
-        return f"air ({task[1]} model)" if task[2] is None else f"air ({task[2]}, {task[1]} model)"
+    given = [] if elsewhere is None else list(elsewhere[0])
+    tasks = [task for task in check_tasks(problem) if task not in given]
+    runs: dict[Task, Trajectory | IntegratorFailure] = {}
 
     if references is not None:  # the road samples the helper computed: not sampled again here
         for name, road, _ in _roads(problem):
@@ -210,12 +357,19 @@ def validate_result(
               for task in tasks[1::2]} if executor is not None else {}
     for task in tasks:
         if task not in remote:
-            runs[task] = _attempt(task[0], car(task), air_simulation, problem, result.design, task[0], task[1],
+            runs[task] = _attempt(task[0], _car_text(task), air_simulation, problem, result.design, task[0], task[1],
                                   final_eps, task[2])
     if references is None:
         references = reference_simulations(problem)
     for task, future in remote.items():
-        runs[task] = _attempt(task[0], car(task), future.result)
+        runs[task] = _attempt(task[0], _car_text(task), future.result)
+    if elsewhere is not None:
+        made = elsewhere[1]
+        try:
+            made = made.result() if hasattr(made, "result") else made
+        except Exception:  # the helper is gone (killed, out of memory): simulate here instead
+            made = air_runs(result, given)
+        runs.update({task: made[task] for task in given})
 
     def resimulated(name: str, air: Trajectory, own: dict[str, float], target_time: np.ndarray,
                     target: np.ndarray) -> dict[str, Any]:
@@ -234,56 +388,16 @@ def validate_result(
             entries[model] = entry
         return entries
 
-    def ride(reference: Any, air: Trajectory) -> dict[str, Any]:
-        passive = ride_of(reference, problem.passive_parameters) if isinstance(reference, Trajectory) else None
-        return {"passive": passive, "air": ride_of(air, problem.vehicle_parameters)}
-
     def check(name: str, fit: Any, measured: Any) -> RoadValidation:
         air = runs[(name, "exact", None)]
         reference = references.get(name) if measured is None else None
-        smooth = runs.get((name, "smooth", None))
-        failures = _failure_text([run for run in (reference, air, smooth) if isinstance(run, IntegratorFailure)])
-        if measured is None:
-            target_time = times
-            target = reference["body_displacement"] if isinstance(reference, Trajectory) else np.full(times.size, np.nan)
-        else:
-            inside = (measured.time >= 0.0) & (measured.time <= problem.horizon)
-            target_time, target = measured.time[inside], measured.body_displacement[inside]
+        found = _check(problem, times, name, fit, measured, air, reference, runs.get((name, "smooth", None)))
         if isinstance(air, IntegratorFailure) or isinstance(reference, IntegratorFailure):
-            return RoadValidation(
-                name=name, fitted=fit is not None, max_collocation_gap=None, passive_collocation_gap=None,
-                smoothing_effect=None, time=target_time, target=target,
-                air=None if isinstance(air, IntegratorFailure) else air,
-                rms_error=math.nan, nrmse=math.nan, max_error=math.nan, failure=failures,
-            )
-        z_air = air["body_displacement"]
-        passive_gap = None
-        if measured is None:
-            response = z_air
-            if fit is not None and fit.target is not None:
-                passive_gap = float(np.max(np.abs(fit.target.evaluate("body_displacement", times) - target)))
-        else:
-            response = np.interp(target_time, times, z_air)
-        metrics = fit_metrics(target_time, target, response)
-        gap = smoothing = None
-        if fit is not None:
-            gap = float(np.max(np.abs(fit.air.evaluate("body_displacement", times) - z_air)))
-            if isinstance(smooth, Trajectory):
-                smoothing = float(np.max(np.abs(smooth["body_displacement"] - z_air)))
-        return RoadValidation(
-            name=name,
-            fitted=fit is not None,
-            max_collocation_gap=gap,
-            passive_collocation_gap=passive_gap,
-            smoothing_effect=smoothing,
-            time=target_time,
-            target=target,
-            air=air,
-            failure=failures,
-            resimulated=resimulated(name, air, metrics, target_time, target),
-            ride=ride(reference, air),
-            **metrics,
-        )
+            return found
+        own = {"rms_error": found.rms_error, "nrmse": found.nrmse, "max_error": found.max_error}
+        passive = ride_of(reference, problem.passive_parameters) if isinstance(reference, Trajectory) else None
+        return replace(found, resimulated=resimulated(name, air, own, found.time, found.target),
+                       ride={"passive": passive, "air": ride_of(air, problem.vehicle_parameters)})
 
     return tuple(check(name, fits.get(name), measured) for name, _, measured in _roads(problem))
 

@@ -201,6 +201,11 @@ class Transcription:
         response, which scales the objective for Ipopt.
     """
 
+    #: Per road: its constraint Function, call, position and first column (:meth:`constraint_jacobian`),
+    #: and its share of the objective (:meth:`gauss_newton`); None in a subclass that makes its own NLP.
+    _road_calls: list[tuple[ca.Function, tuple, int, int]] | None = None
+    _road_objectives: list[Any] | None = None
+
     def __init__(self, problem: Problem, *, intervals_per_second: float, passive_model: Model, air_model: Model,
                  assembled_jacobian: bool = True, chained: bool = True) -> None:
         self.problem = problem
@@ -231,9 +236,7 @@ class Transcription:
         self.assembled_jacobian = assembled_jacobian
         # per road: the plain builder, its arguments, the call's and the position among the constraints
         self._collocation: list[tuple[Any, tuple, tuple, int]] = []
-        # per road: the constraint Function, its call's arguments, its position among the
-        # constraints and its first column in x (constraint_jacobian)
-        self._road_calls: list[tuple[ca.Function, tuple, int, int]] = []
+        self._road_calls = []
         starts: list[Any] = []
 
         theta = ca.MX.sym("theta", self.n_theta)
@@ -347,13 +350,16 @@ class Transcription:
         # block diagonal: each road's share differentiated with respect to its own start and points
         # (its carried parameters and the design do not enter the objective), 0.08 s against
         # 0.19 s for the Hessian of the whole objective with respect to x (article's case)
-        blocks = [ca.MX(self.n_theta, self.n_theta)]
-        for objective, (_, (first, points, *_), _, _), (_, n) in zip(self._road_objectives, self._road_calls,
-                                                                      self.blocks):
-            blocks.append(ca.hessian(objective, ca.vertcat(ca.vec(first), ca.vec(points)))[0])
-            carried = len(self.carried_names) * n
-            blocks.append(ca.MX(carried, carried))
-        hessian = ca.diagcat(*blocks)
+        if self._road_objectives is None:  # a subclass's NLP (the full car): the whole objective's Hessian
+            hessian = ca.hessian(self.nlp["f"], x)[0]
+        else:
+            blocks = [ca.MX(self.n_theta, self.n_theta)]
+            for objective, (_, (first, points, *_), _, _), (_, n) in zip(self._road_objectives, self._road_calls,
+                                                                          self.blocks):
+                blocks.append(ca.hessian(objective, ca.vertcat(ca.vec(first), ca.vec(points)))[0])
+                carried = len(self.carried_names) * n
+                blocks.append(ca.MX(carried, carried))
+            hessian = ca.diagcat(*blocks)
         if regularisation > 0:  # on the design's entries only (a dense diagonal of zeros costs 0.15 s to build)
             rows = list(range(self.n_theta))
             hessian = hessian + ca.DM.triplet(rows, rows, [regularisation * self.reference] * self.n_theta,
@@ -374,7 +380,7 @@ class Transcription:
         differentiating the whole graph: ``nlpsol`` took 0.31 s on the article's
         case against 0.08 s with this one.
         """
-        if not self.assembled_jacobian:
+        if not self.assembled_jacobian or self._road_calls is None:  # None: a subclass's NLP (the full car)
             return None
         x, n_columns = self.nlp["x"], self.n_x_nlp
         n_carried = len(self.carried_names)

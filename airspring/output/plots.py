@@ -85,7 +85,8 @@ def overview_figure(checks: Sequence[RoadValidation], *, converged: bool = True)
     axes = figure.subplots(2, len(checks), sharex=True, squeeze=False, gridspec_kw={"height_ratios": [2, 1]})
     for column, check in enumerate(checks):
         _draw(axes[0, column], axes[1, column], check)
-        axes[0, column].set_title(f"{check.name}: NRMSE {check.nrmse:.3f}", loc="left", fontsize=10)
+        # at a fixed height: placing it automatically measures every axis' bounding box (0.15 s)
+        axes[0, column].set_title(f"{check.name}: NRMSE {check.nrmse:.3f}", loc="left", fontsize=10, y=1.0, pad=16.0)
     if not converged:
         figure.suptitle("NOT CONVERGED", color="red")
     return figure
@@ -98,5 +99,6 @@ def save_figure(figure: Figure, path: Path) -> None:
     from airspring.storage import write_atomic
 
     buffer = io.BytesIO()
-    figure.savefig(buffer, dpi=110, format="png")
+    # zlib level 1: the PNG's encoding 2 to 3 times faster than at the default 6, files 7 % larger
+    figure.savefig(buffer, dpi=110, format="png", pil_kwargs={"compress_level": 1})
     write_atomic(Path(path), buffer.getvalue())

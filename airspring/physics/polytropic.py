@@ -417,6 +417,20 @@ def check_volumes(model: Model, parameters: Mapping[str, float], trajectory: Any
 DOMAIN_MARGIN = 0.05
 
 
+def prepare_polytropic(model: Model, road: Any, *, times: Sequence[float] | np.ndarray | None = None,
+                       duration: float | None = None, eps: float | None = None,
+                       tolerances: Mapping[str, float] | None = None) -> None:
+    """Build ahead (:func:`airspring.analysis.simulation.prepare_simulation`) what
+    :func:`simulate_polytropic` integrates first: the domain-locating copy of ``model``."""
+    from airspring.analysis.simulation import prepare_simulation
+
+    if model.settings.get("air_spring") != "polytropic":
+        raise ParameterError(f"prepare_polytropic needs the polytropic car; got {model.name}")
+    settings = model.settings
+    locator = _build(settings["constants"], settings["smoothing"], settings["eps"], "rest")
+    prepare_simulation(locator, road, times=times, duration=duration, eps=eps, tolerances=tolerances)
+
+
 def simulate_polytropic(
     model: Model,
     parameters: Mapping[str, float],
