@@ -3,6 +3,11 @@
 :func:`identify` solves the NLP of :class:`airspring.fit.transcription.Transcription`
 by continuation, each stage starting from the last:
 
+0. on the first ``continuation.first_horizon`` seconds of every road (when that
+   is at most a quarter of the horizon), on the first mesh at the first width:
+   it finds the basin at a fraction of the cost per iteration (17 iterations on
+   the article's 20 s from the guess, 8 from this stage's design). It is not
+   required: if it fails, the next stage starts from the guess;
 1. on a coarse mesh (``mesh.coarse_intervals_per_second``) at the first, widest
    smoothing width: cheap, and far more forgiving of a poor starting design;
 2. on the final mesh, re-marched at the coarse design so that it starts
@@ -10,7 +15,7 @@ by continuation, each stage starting from the last:
    each solve warm-started (primal and dual) from the previous one.
 
 Every stage's Ipopt status is kept; the result is a success only when the last
-stage converged, and it says so otherwise.
+stage converged and every required stage did, and it says so otherwise.
 """
 
 from __future__ import annotations
