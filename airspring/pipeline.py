@@ -331,7 +331,8 @@ def _helper_tasks(problem: Problem) -> list[Any]:
     """The check's runs the helper makes after the solve (their simulators built during it): the
     exact runs, from which it draws the figures, and the other air-spring model on the check
     roads; the rest (the smooth runs, the other model on the fitted roads) are made here.
-    Measured on the article's case: 1.5 to 1.7 s either side."""
+    On the article's case the two sides take about as long (2.2 and 2.3 s in one run on a
+    slow stretch of the machine; docs/performance.md)."""
     from airspring.analysis.validation import check_tasks
 
     checked = {road.name for road in problem.checks}
@@ -340,8 +341,8 @@ def _helper_tasks(problem: Problem) -> list[Any]:
 
 
 class _Runs:
-    """The exact runs of an :func:`~airspring.output.files.exact_runs_and_figures` future, as
-    :func:`~airspring.analysis.validation.validate_result` waits for them."""
+    """The runs of an :func:`~airspring.output.files.exact_runs_and_figures` future, as
+    :func:`~airspring.analysis.validation.validate_result` waits for them (without the figures' outcome)."""
 
     def __init__(self, future: Any) -> None:
         self.future = future
