@@ -327,30 +327,6 @@ def _after_fit(report: RunReport, part: str, compute: Callable[[], Any]) -> Any:
         return None
 
 
-def _helper_tasks(problem: Problem) -> list[Any]:
-    """The check's runs the helper makes after the solve (their simulators built during it): the
-    exact runs, from which it draws the figures, and the other air-spring model on the check
-    roads; the rest (the smooth runs, the other model on the fitted roads) are made here.
-    On the article's case the two sides take about as long (2.2 and 2.3 s in one run on a
-    slow stretch of the machine; docs/performance.md)."""
-    from airspring.analysis.validation import check_tasks
-
-    checked = {road.name for road in problem.checks}
-    return [task for task in check_tasks(problem)
-            if task[1:] == ("exact", None) or (task[2] is not None and task[0] in checked)]
-
-
-class _Runs:
-    """The runs of an :func:`~airspring.output.files.exact_runs_and_figures` future, as
-    :func:`~airspring.analysis.validation.validate_result` waits for them (without the figures' outcome)."""
-
-    def __init__(self, future: Any) -> None:
-        self.future = future
-
-    def result(self) -> Any:
-        return self.future.result()[0]
-
-
 def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Callable[[str], None] | None,
          progress: Callable[[int, int, float | None, int], None] | None, helper: Any) -> tuple[RunReport, Any]:
     """The run; with ``folder`` (outputs to be written) and a helper, also the future of the
@@ -363,10 +339,11 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
     references = helper.submit(reference_simulations, problem) if helper is not None else None
     if helper is not None:
         helper.submit(_warm_up)
-        if folder is not None:  # the helper's share of the check, built while Ipopt solves
-            from airspring.analysis.validation import prepare_air_simulations
+        if folder is not None:  # the exact runs' simulators, built there while Ipopt solves
+            from airspring.analysis.validation import check_tasks, prepare_air_simulations
 
-            helper.submit(prepare_air_simulations, problem, float(problem.eps_schedule[-1]), _helper_tasks(problem))
+            exact = [task for task in check_tasks(problem) if task[1:] == ("exact", None)]
+            helper.submit(prepare_air_simulations, problem, float(problem.eps_schedule[-1]), exact)
     report = RunReport(result=None)
     if options.multistart:
         from airspring.fit.multistart import multistart
@@ -396,11 +373,14 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
     clock = time.perf_counter()
     drawn = elsewhere = None
     if helper is not None and folder is not None:
-        from airspring.output.files import exact_runs_and_figures
+        # the helper makes the exact runs and then draws the figures from them, while this process
+        # makes the smooth runs and the other air-spring model's (about as long: docs/performance.md)
+        from airspring.analysis.validation import check_tasks
+        from airspring.output.files import figures_of_kept_runs, kept_exact_runs
 
-        tasks = _helper_tasks(problem)
-        drawn = helper.submit(exact_runs_and_figures, Path(folder), result, tasks)
-        elsewhere = (tasks, _Runs(drawn))
+        exact = helper.submit(kept_exact_runs, result)
+        drawn = helper.submit(figures_of_kept_runs, Path(folder), result)
+        elsewhere = ([task for task in check_tasks(problem) if task[1:] == ("exact", None)], exact)
     known = None
     if references is not None:
         try:

@@ -383,7 +383,7 @@ def test_a_helper_killed_after_the_solve_costs_nothing(capsys, tmp_path, monkeyp
     def killed(*arguments):
         os._exit(9)
 
-    monkeypatch.setattr(files, "exact_runs_and_figures", killed)  # the forked helper inherits it
+    monkeypatch.setattr(files, "kept_exact_runs", killed)  # the forked helper inherits it
     problem = tmp_path / "p.toml"
     problem.write_text(SHORT + RANDOM_CHECK)
     out = tmp_path / "out"

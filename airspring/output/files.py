@@ -27,7 +27,8 @@ from airspring.errors import AirspringError
 from airspring.fit.identification import IdentificationResult
 from airspring.storage import dumps_strict, write_atomic
 
-__all__ = ["write_result", "write_road_csv", "write_figures", "write_outputs", "exact_runs_and_figures", "output_names",
+__all__ = ["write_result", "write_road_csv", "write_figures", "write_outputs", "kept_exact_runs", "figures_of_kept_runs",
+           "output_names",
            "output_path",
            "CSV_COLUMNS", "RESULT_NAME", "OVERVIEW_NAME"]
 
@@ -132,28 +133,45 @@ def write_figures(folder: Path, checks: Sequence[RoadValidation], converged: boo
         output_path(folder, OVERVIEW_NAME).unlink(missing_ok=True)
 
 
-def exact_runs_and_figures(folder: Path, result: IdentificationResult,
-                           tasks: Sequence[Any]) -> tuple[dict[Any, Any], Exception | None]:
-    """For a helper process: the integrator's exact runs of the identified car, the figures drawn
-    from them at once (they need nothing else), then the rest of ``tasks``
-    (:func:`airspring.analysis.validation.check_tasks`, the exact runs among them), while the
-    other process makes the check's other runs.
+#: The exact runs :func:`kept_exact_runs` made last in this process, for :func:`figures_of_kept_runs`.
+_KEPT: dict[tuple, dict[str, Any]] = {}
 
-    Returns the runs of ``tasks`` and the exception that stopped the figures (None if
-    they were written); the runs are returned either way. A road whose exact run
-    worked gets its figure even if its smooth run (made elsewhere) fails.
-    """
-    from airspring.analysis.validation import air_runs, exact_checks
 
-    exact = [task for task in tasks if task[1:] == ("exact", None)]
-    runs = air_runs(result, exact)
-    error = None
+def _result_key(result: IdentificationResult) -> tuple:
+    """Which result runs were made for, by content (each task gets its own unpickled copy)."""
+    problem = result.problem
+    return problem.source, problem.horizon, tuple(sorted(result.design.items())), float(result.stages[-1]["eps"])
+
+
+def kept_exact_runs(result: IdentificationResult) -> dict[tuple, Any]:
+    """For a helper process: the integrator's exact runs of the identified car
+    (:func:`airspring.analysis.validation.air_runs`, keyed by task), kept here for
+    :func:`figures_of_kept_runs`, which the same process draws next."""
+    from airspring.analysis.validation import air_runs, check_tasks
+
+    runs = air_runs(result, [task for task in check_tasks(result.problem) if task[1:] == ("exact", None)])
+    _KEPT.clear()
+    _KEPT[_result_key(result)] = {task[0]: run for task, run in runs.items()}
+    return runs
+
+
+def figures_of_kept_runs(folder: Path, result: IdentificationResult) -> Exception | None:
+    """For a helper process: the figures, drawn from the exact runs :func:`kept_exact_runs` made
+    (made again if this process does not hold them), while the other process makes the check's
+    other runs and writes the CSVs. Returns the exception that stopped them, or None.
+
+    A road whose exact run worked gets its figure even if its smooth run (made
+    elsewhere) failed."""
+    from airspring.analysis.validation import exact_checks, exact_runs
+
+    for name in output_names(result.problem):  # every name is checked before anything is written
+        output_path(folder, name)
+    runs = _KEPT.pop(_result_key(result), None)
     try:
-        write_figures(folder, exact_checks(result, {task[0]: run for task, run in runs.items()}), result.success)
-    except Exception as stopped:
-        error = stopped
-    runs.update(air_runs(result, [task for task in tasks if task not in runs]))
-    return runs, error
+        write_figures(folder, exact_checks(result, runs if runs is not None else exact_runs(result)), result.success)
+    except Exception as error:
+        return error
+    return None
 
 
 def write_outputs(
@@ -168,8 +186,8 @@ def write_outputs(
     """Every file of a run: one CSV and one figure per road, the overview, then ``result.json``.
 
     With an ``executor`` (a process pool) the figures are drawn there while the
-    CSVs are written here; with ``drawn``, the future of an
-    :func:`exact_runs_and_figures` already submitted, they are not drawn again
+    CSVs are written here; with ``drawn``, the future of a
+    :func:`figures_of_kept_runs` already submitted, they are not drawn again
     (unless that process is gone). ``result.json`` is written last, so its
     presence means the run's files are complete. Figures that could not be
     drawn do not cost the rest: the failure is recorded in ``result.json``
@@ -188,7 +206,7 @@ def write_outputs(
         error = None
         if drawn is not None:
             try:
-                error = drawn.result()[1]
+                error = drawn.result()
             except (OSError, AirspringError):
                 raise
             except Exception:  # the helper is gone: draw here
