@@ -48,6 +48,7 @@ __all__ = [
     "solver_options",
     "models",
     "WARM_START_OPTIONS",
+    "NEAR_START_OPTIONS",
     "clear_cache",
 ]
 
@@ -58,6 +59,12 @@ WARM_START_OPTIONS: dict[str, Any] = {
     "warm_start_mult_bound_push": 1e-9,
     "mu_init": 1e-5,
 }
+
+#: Ipopt options of the first solve after a converged first-horizon stage, which starts at that
+#: stage's design: its active bounds are pushed in by 1e-4 of the box instead of 1e-2 (which the
+#: solve then has to undo), and the barrier starts at 1e-4. On the article's case 6 iterations
+#: on the 20 s instead of 8, the same optimum (docs/performance.md).
+NEAR_START_OPTIONS: dict[str, Any] = {"bound_push": 1e-4, "bound_frac": 1e-4, "mu_init": 1e-4}
 
 
 @dataclass(frozen=True, eq=False)
@@ -339,7 +346,7 @@ class _Level:
 
 def _solve_level(
     problem: Problem, stage: Stage, design: dict[str, float], cars: tuple[Model, Model],
-    printer: Callable[[str], None] | None, label: str, clock: dict[str, float],
+    printer: Callable[[str], None] | None, label: str, clock: dict[str, float], near: bool = False,
 ) -> _Level:
     """Build the level's NLP at ``design`` and solve it at every width in turn, warm-started.
 
@@ -351,7 +358,7 @@ def _solve_level(
     """
     tick = time.perf_counter()
     problem = stage_problem(problem, stage)
-    transcription, progress, solvers = _LEVELS.take(problem, stage, cars, printer)
+    transcription, progress, solvers = _LEVELS.take(problem, stage, cars, printer, near=near)
     start = transcription.start(design, eps=stage.widths[0])
     start["initial_infeasibility"] = transcription.infeasibility(start["x0"], start["p"])
     clock["build"] += time.perf_counter() - tick
@@ -367,7 +374,8 @@ def _solve_level(
             name = f"{label}{stage.label} {stage.intervals_per_second:g}/s eps={width:.0e}"
             progress.stage = name if hessian == problem.solver.hessian else f"{name} exact"
             tick = time.perf_counter()
-            solver = solvers.get(hessian, warm=index > 0)
+            # near: started at a converged first-horizon design (NEAR_START_OPTIONS), its first attempt only
+            solver = solvers.get(hessian, warm=index > 0, near=near and index == 0 and not stages)
             clock["build"] += time.perf_counter() - tick
             tick = time.perf_counter()
             solution = solver(**point, p=p, **bounds)
@@ -408,8 +416,8 @@ class _LevelCache:
 
         return hashlib.sha256(pickle.dumps(problem)).digest(), stage.intervals_per_second
 
-    def take(self, problem: Problem, stage: Stage, cars: tuple[Model, Model],
-             printer: Callable[[str], None] | None) -> tuple[Transcription, _Progress, _Solvers]:
+    def take(self, problem: Problem, stage: Stage, cars: tuple[Model, Model], printer: Callable[[str], None] | None,
+             near: bool = False) -> tuple[Transcription, _Progress, _Solvers]:
         """A level for ``problem`` at ``stage``: from the cache, or built (with its first solver)."""
         key = self.key(problem, stage)
         with self.lock:
@@ -422,7 +430,7 @@ class _LevelCache:
                                       air_model=cars[1])
         progress = _Progress(transcription.n_x_nlp, transcription.n_g, transcription.lbg, transcription.ubg, printer)
         solvers = _Solvers(problem, transcription, progress)
-        solvers.get(problem.solver.hessian, warm=False)  # made here, so that its cost counts as build
+        solvers.get(problem.solver.hessian, warm=False, near=near)  # made here: its cost counts as build
         return transcription, progress, solvers
 
     def give_back(self, problem: Problem, stage: Stage, entry: tuple[Transcription, _Progress, _Solvers]) -> None:
@@ -459,8 +467,8 @@ class _Solvers:
             return settings.max_iter
         return max(min(settings.gauss_newton_max_iter, settings.max_iter // 2), 1)
 
-    def get(self, hessian: str, *, warm: bool) -> Any:
-        key = (hessian, warm)
+    def get(self, hessian: str, *, warm: bool, near: bool = False) -> Any:
+        key = (hessian, warm, near)
         if key not in self.made:
             problem = self.problem
             if hessian != problem.solver.hessian:
@@ -473,6 +481,8 @@ class _Solvers:
                 options["ipopt"]["max_iter"] = max(problem.solver.max_iter - budget, 1)
             if warm:
                 options["ipopt"] = {**options["ipopt"], **WARM_START_OPTIONS}
+            elif near:
+                options["ipopt"] = {**options["ipopt"], **NEAR_START_OPTIONS}
             self.made[key] = ca.nlpsol(f"airspring_identification_{hessian.replace('-', '_')}", "ipopt",
                                        self.transcription.nlp, options)
         return self.made[key]
@@ -526,9 +536,10 @@ def _identify_once(
     plan = continuation(problem)
     clock["build"] += time.perf_counter() - tick
     design, stages, records, infeasibility, level = guess, [], [], [], None
-    solved, redone, first_note = 0, [], ""
+    solved, redone, first_note, near = 0, [], "", False
     for stage in plan:
-        level = _solve_level(problem, stage, design, cars, printer, prefix, clock)
+        level = _solve_level(problem, stage, design, cars, printer, prefix, clock, near=near)
+        near = False
         stages += level.stages
         records += level.records
         infeasibility.append(level.start["initial_infeasibility"])
@@ -540,6 +551,7 @@ def _identify_once(
                           f"{used}")
             if not converged:
                 continue
+            near = True
         else:
             solved += sum(s["success"] for s in level.stages)  # a failed Gauss-Newton attempt redone exactly counts once
             redone += [s["stage"] for s in level.stages if not s["success"]]
