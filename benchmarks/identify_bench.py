@@ -12,7 +12,8 @@ the problem's initial design, in one process run:
   single shooting, CVODES (Adams) with forward sensitivities, Gauss-Newton
   Hessian, Ipopt; ``--shooting-repeat`` times (default 1), its own ``seconds``
   (setup, solve, total), median. It reads the article's case itself, so it is
-  run only on ``problems/paper.toml`` (at the benchmark's horizon).
+  run only on ``problems/paper.toml`` (at the benchmark's horizon). Its runs
+  alternate with airspring's, so a machine whose speed drifts slows both alike.
 * **scipy** (``--scipy``, off: ~10 min here): single shooting by
   ``solve_ivp`` (LSODA, rtol 1e-8, atol 1e-10) and ``least_squares`` (``trf``,
   2-point finite differences with step 1e-4 in theta, bounds (0, 1)) on the
@@ -581,16 +582,36 @@ def _is_article(problem_path: str | None) -> bool:
     return problem_path is None or Path(problem_path).resolve() == ARTICLE_PROBLEM.resolve()
 
 
-def _section_airspring(problem: Problem, repeat: int) -> dict[str, Any]:
-    runs = []
-    for index in range(repeat):
-        runs.append(run_airspring(problem))
-        run = runs[-1]
-        print(f"  airspring run {index + 1}/{repeat}: build {run['build']:.2f} + solve {run['solve']:.2f} + validate "
-              f"{run['validate']:.2f} s, J = {run['objective']:.6e}, {run['iterations']} iterations", flush=True)
+def _section_alternated(problem: Problem, repeat: int, shooting: Callable[[], dict[str, Any]] | None,
+                        shooting_repeat: int) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """airspring's runs and the expert shooting's, alternated (airspring, shooting, airspring, ...),
+    so that a machine whose speed drifts during the benchmark slows both alike; a shooting
+    that fails is dropped (None) and the rest kept."""
+    runs, shots, failed = [], [], shooting is None
+    for index in range(max(repeat, 0 if failed else shooting_repeat)):
+        if index < repeat:
+            runs.append(run_airspring(problem))
+            run = runs[-1]
+            print(f"  airspring run {index + 1}/{repeat}: build {run['build']:.2f} + solve {run['solve']:.2f} + "
+                  f"validate {run['validate']:.2f} s, J = {run['objective']:.6e}, {run['iterations']} iterations",
+                  flush=True)
+        if not failed and index < shooting_repeat:
+            try:
+                shots.append(shooting())
+            except Exception as error:  # a baseline that breaks must not lose the rest of the benchmark
+                print(f"  shooting run {index + 1}/{shooting_repeat} FAILED: {type(error).__name__}: {error}", flush=True)
+                failed = True
+                continue
+            last = shots[-1]
+            print(f"  shooting run {index + 1}/{shooting_repeat}: setup {last['setup']:.2f} + solve {last['solve']:.2f} s, "
+                  f"J = {last['objective']:.6e}, {last['iterations']} iterations", flush=True)
     air = _median(runs, ("build", "solve", "validate", "identify", "total"))
     air.update(name="airspring", setup=air["build"])
-    return air
+    if failed or not shots:
+        return air, None
+    summary = _median(shots, ("setup", "solve", "total"))
+    summary["name"] = "shooting"
+    return air, summary
 
 
 def _section_repeated(name: str, run: Callable[[], dict[str, Any]], repeat: int) -> dict[str, Any] | None:
@@ -642,15 +663,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"identify benchmark: {problem.title} ({problem.source}), horizon {problem.horizon:g} s", flush=True)
     summary["problem"] = {"source": problem.source, "horizon": problem.horizon}
 
-    air = _section_airspring(problem, arguments.repeat)
-    rows = [air]
+    shooting_run = None
     if arguments.no_shooting:
         pass
     elif not _is_article(arguments.problem):
         print("  shooting skipped: benchmarks/shooting.py solves problems/paper.toml only")
     else:
-        shooting = _section_repeated("shooting", lambda: run_shooting(problem.horizon), arguments.shooting_repeat)
-        rows += [shooting] if shooting is not None else []
+        shooting_run = lambda: run_shooting(problem.horizon)  # noqa: E731
+    air, shooting = _section_alternated(problem, arguments.repeat, shooting_run, arguments.shooting_repeat)
+    rows = [air] + ([shooting] if shooting is not None else [])
     if arguments.scipy:
         diff_step = arguments.scipy_diff_step or None
         scipy_run = lambda: run_scipy(problem, max_nfev=arguments.scipy_max_nfev,  # noqa: E731
