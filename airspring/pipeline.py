@@ -266,9 +266,10 @@ def run(
 
     A single start uses both cores: while Ipopt solves (one core), a helper
     process simulates the passive car for the integrator check and loads the
-    figure code; then the air car's check simulations are shared between the
-    two, and with ``write`` the figures are drawn there while the CSVs are
-    written here.
+    figure code (with ``write``, it also builds the simulators of the air car's
+    exact runs). Then, with ``write``, the helper makes the exact runs and draws
+    the figures from them while this process makes the check's other runs and
+    writes the CSVs; without it, the check's runs are shared between the two.
 
     Parameters
     ----------
