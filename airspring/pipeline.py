@@ -341,10 +341,9 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
     if helper is not None:
         helper.submit(_warm_up)
         if folder is not None:  # the exact runs' simulators, built there while Ipopt solves
-            from airspring.analysis.validation import check_tasks, prepare_air_simulations
+            from airspring.analysis.validation import exact_tasks, prepare_air_simulations
 
-            exact = [task for task in check_tasks(problem) if task[1:] == ("exact", None)]
-            helper.submit(prepare_air_simulations, problem, float(problem.eps_schedule[-1]), exact)
+            helper.submit(prepare_air_simulations, problem, float(problem.eps_schedule[-1]), exact_tasks(problem))
     report = RunReport(result=None)
     if options.multistart:
         from airspring.fit.multistart import multistart
@@ -376,12 +375,12 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
     if helper is not None and folder is not None:
         # the helper makes the exact runs and then draws the figures from them, while this process
         # makes the smooth runs and the other air-spring model's (about as long: docs/performance.md)
-        from airspring.analysis.validation import check_tasks
+        from airspring.analysis.validation import exact_tasks
         from airspring.output.files import figures_of_kept_runs, kept_exact_runs
 
         exact = helper.submit(kept_exact_runs, result)
         drawn = helper.submit(figures_of_kept_runs, Path(folder), result)
-        elsewhere = ([task for task in check_tasks(problem) if task[1:] == ("exact", None)], exact)
+        elsewhere = (exact_tasks(problem), exact)
     known = None
     if references is not None:
         try:

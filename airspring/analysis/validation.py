@@ -45,6 +45,7 @@ __all__ = [
     "exact_checks",
     "air_runs",
     "check_tasks",
+    "exact_tasks",
     "prepare_air_simulations",
     "fit_metrics",
     "NRMSE_AGREEMENT",
@@ -147,13 +148,6 @@ def _attempt(road: str, car: str, simulation: Any, *arguments: Any) -> Trajector
 _REFERENCES: dict[bytes, dict[str, Any]] = {}
 
 
-def _problem_key(problem: Any) -> bytes:
-    import hashlib
-    import pickle
-
-    return hashlib.sha256(pickle.dumps(problem)).digest()
-
-
 def reference_simulations(problem: Any) -> dict[str, Trajectory | IntegratorFailure]:
     """The passive car on every road a model target is compared on (fitted roads without a
     measured target, and the check roads), by CVODES on the exact model and road.
@@ -163,7 +157,7 @@ def reference_simulations(problem: Any) -> dict[str, Trajectory | IntegratorFail
     problems' (the helper draws the figures against them later). A road the
     integrator cannot follow maps to an :class:`IntegratorFailure`.
     """
-    key = _problem_key(problem)
+    key = problem.content_key()
     if key in _REFERENCES:
         return dict(_REFERENCES[key])
     times = sample_grid(problem.horizon, problem.validation.sample_step)
@@ -191,6 +185,11 @@ def check_tasks(problem: Any) -> list[Task]:
             + [(name, "exact", other) for name in names])
 
 
+def exact_tasks(problem: Any) -> list[Task]:
+    """The exact runs of the identified air car among :func:`check_tasks`, one per road."""
+    return [task for task in check_tasks(problem) if task[1:] == ("exact", None)]
+
+
 def air_runs(result: IdentificationResult, tasks: Sequence[Task]) -> dict[Task, Trajectory | IntegratorFailure]:
     """The runs ``tasks`` (:func:`check_tasks`) at the identified design, each a Trajectory or the
     reason it failed."""
@@ -202,8 +201,7 @@ def air_runs(result: IdentificationResult, tasks: Sequence[Task]) -> dict[Task, 
 def exact_runs(result: IdentificationResult) -> dict[str, Trajectory | IntegratorFailure]:
     """The air car, exact model, at the identified design on every road (fitted, then check
     roads): the integrator's runs the check and the figures are made of."""
-    tasks = [(name, "exact", None) for name, _, _ in _roads(result.problem)]
-    return {task[0]: run for task, run in air_runs(result, tasks).items()}
+    return {task[0]: run for task, run in air_runs(result, exact_tasks(result.problem)).items()}
 
 
 def exact_checks(result: IdentificationResult, runs: Mapping[str, Any],

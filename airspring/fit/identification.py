@@ -411,10 +411,7 @@ class _LevelCache:
 
     @staticmethod
     def key(problem: Problem, stage: Stage) -> tuple[bytes, float]:
-        import hashlib
-        import pickle
-
-        return hashlib.sha256(pickle.dumps(problem)).digest(), stage.intervals_per_second
+        return problem.content_key(), stage.intervals_per_second
 
     def take(self, problem: Problem, stage: Stage, cars: tuple[Model, Model], printer: Callable[[str], None] | None,
              near: bool = False) -> tuple[Transcription, _Progress, _Solvers]:

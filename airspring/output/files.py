@@ -27,10 +27,9 @@ from airspring.errors import AirspringError
 from airspring.fit.identification import IdentificationResult
 from airspring.storage import dumps_strict, write_atomic
 
-__all__ = ["write_result", "write_road_csv", "write_figures", "write_outputs", "kept_exact_runs", "figures_of_kept_runs",
-           "output_names",
-           "output_path",
-           "CSV_COLUMNS", "RESULT_NAME", "OVERVIEW_NAME"]
+__all__ = ["write_result", "write_road_csv", "write_figures", "write_outputs", "kept_exact_runs",
+           "figures_of_kept_runs", "output_names", "output_path", "table_text", "CSV_COLUMNS", "RESULT_NAME",
+           "OVERVIEW_NAME"]
 
 RESULT_NAME = "result.json"
 OVERVIEW_NAME = "overview.png"
@@ -139,17 +138,16 @@ _KEPT: dict[tuple, dict[str, Any]] = {}
 
 def _result_key(result: IdentificationResult) -> tuple:
     """Which result runs were made for, by content (each task gets its own unpickled copy)."""
-    problem = result.problem
-    return problem.source, problem.horizon, tuple(sorted(result.design.items())), float(result.stages[-1]["eps"])
+    return result.problem.content_key(), tuple(sorted(result.design.items())), float(result.stages[-1]["eps"])
 
 
 def kept_exact_runs(result: IdentificationResult) -> dict[tuple, Any]:
     """For a helper process: the integrator's exact runs of the identified car
     (:func:`airspring.analysis.validation.air_runs`, keyed by task), kept here for
     :func:`figures_of_kept_runs`, which the same process draws next."""
-    from airspring.analysis.validation import air_runs, check_tasks
+    from airspring.analysis.validation import air_runs, exact_tasks
 
-    runs = air_runs(result, [task for task in check_tasks(result.problem) if task[1:] == ("exact", None)])
+    runs = air_runs(result, exact_tasks(result.problem))
     _KEPT.clear()
     _KEPT[_result_key(result)] = {task[0]: run for task, run in runs.items()}
     return runs

@@ -351,6 +351,14 @@ class Problem:
         result["bag_diameter"] = min(max(diameter, lower["bag_diameter"]), upper["bag_diameter"])
         return result
 
+    def content_key(self) -> bytes:
+        """A digest of everything the problem holds (its pickle): equal problems have equal keys,
+        in any process (the caches of built levels and of reference simulations use it)."""
+        import hashlib
+        import pickle
+
+        return hashlib.sha256(pickle.dumps(self)).digest()
+
     def with_options(self, **changes: Any) -> Problem:
         """A copy with some fields replaced (e.g. a shorter horizon for a test).
 
