@@ -370,11 +370,22 @@ def smallest_bag_volume_ratio(trajectory: Any) -> float:
     return float(np.min(ratio)) if np.all(np.isfinite(ratio)) else math.nan
 
 
+#: The volume-ratio Functions mapped over a number of columns, by the ratios' serialised
+#: expressions and that number: making the map costs 0.02 s at 20,001 columns, and a
+#: simulation checks its volumes twice.
+_RATIO_MAPS: dict[tuple[str, int], ca.Function] = {}
+
+
 def _ratios(model: Model, states: np.ndarray, p: np.ndarray) -> dict[str, np.ndarray]:
     """The three volume ratios at the columns of ``states`` (n_states x N)."""
     columns = states.shape[1]
     function = ca.Function("volume_ratios", [model.x, model.p], [model.output_expressions[n] for n in VOLUME_RATIOS])
-    evaluated = function.map(columns)(states, np.repeat(p[:, None], columns, axis=1))
+    key = (function.serialize(), columns)
+    if key not in _RATIO_MAPS:
+        _RATIO_MAPS[key] = function.map("volume_ratios_map", "serial", columns, [1], [])  # p shared by every column
+        while len(_RATIO_MAPS) > 8:
+            _RATIO_MAPS.pop(next(iter(_RATIO_MAPS)))
+    evaluated = _RATIO_MAPS[key](states, p)
     return {name: np.array(value, dtype=float).ravel() for name, value in zip(VOLUME_RATIOS, evaluated)}
 
 
@@ -387,16 +398,18 @@ def _outside_text(ratios: Mapping[str, np.ndarray], index: int) -> str:
     return " and ".join(parts) + " (each must be > 0)"
 
 
-def check_volumes(model: Model, parameters: Mapping[str, float], trajectory: Any, *, road: str = "road") -> float:
+def check_volumes(model: Model, parameters: Mapping[str, float], trajectory: Any, *, road: str = "road",
+                  ratios: Mapping[str, np.ndarray] | None = None) -> float:
     """The smallest bag-volume ratio of a trajectory; :class:`SolveError` if it leaves the model's domain.
 
     The domain is ``V_b + A_e d > 0``, ``V_b - A_s x_p > 0`` and ``V_r + A_s x_p > 0``
     (module notes), checked at the trajectory's times; a non-finite state counts
     as outside. The message names the road, the first time outside and the volume.
+    ``ratios``: the three ratios at the trajectory's states, if already computed.
     """
     p = model.parameter_vector(parameters)
     states = np.vstack([np.asarray(trajectory.states[n], dtype=float) for n in model.states])
-    ratios = _ratios(model, states, p)
+    ratios = _ratios(model, states, p) if ratios is None else ratios
     outside = ~np.all(np.isfinite(states), axis=0)
     for value in ratios.values():
         outside |= ~(value > 0)
@@ -478,9 +491,10 @@ def simulate_polytropic(
     settings = model.settings
     locator = _build(settings["constants"], settings["smoothing"], settings["eps"], "rest")
     located = simulate(locator, parameters, road, **arguments)
-    check_volumes(model, parameters, located, road=name)
     states = np.vstack([np.asarray(located.states[n], dtype=float) for n in model.states])
-    if min(float(np.min(v)) for v in _ratios(model, states, p).values()) > DOMAIN_MARGIN:
+    ratios = _ratios(model, states, p)  # once, for the domain and for the margin
+    check_volumes(model, parameters, located, road=name, ratios=ratios)
+    if min(float(np.min(v)) for v in ratios.values()) > DOMAIN_MARGIN:
         # Well inside the domain at every output time: the two right-hand sides are the
         # same there, so the locator's trajectory is the model's (one integration, not two).
         return replace(located, model=model.name, settings=model.settings)
