@@ -32,6 +32,7 @@ import casadi as ca
 import numpy as np
 
 from airspring.errors import ParameterError, SolveError
+from airspring.memo import remembered
 from airspring.physics.model import Model
 
 __all__ = ["Trajectory", "simulate", "simulator_function", "RoadShape", "DEFAULT_TOLERANCES", "remember_road_samples",
@@ -179,18 +180,7 @@ _ROAD_CACHE_SIZE = 8
 
 
 def _cached(key: tuple, compute: Any) -> Any:
-    try:
-        if key in _ROAD_CACHE:
-            return _ROAD_CACHE[key]
-    except TypeError:  # a road that cannot be hashed (array fields): not cached
-        return compute()
-    value = _ROAD_CACHE[key] = compute()
-    while len(_ROAD_CACHE) > _ROAD_CACHE_SIZE:
-        try:
-            _ROAD_CACHE.pop(next(iter(_ROAD_CACHE)), None)
-        except (RuntimeError, StopIteration):  # another thread changed it meanwhile
-            break
-    return value
+    return remembered(_ROAD_CACHE, key, compute, _ROAD_CACHE_SIZE)
 
 
 def _road_table(road: Any, grid: np.ndarray) -> ca.Function:
@@ -390,10 +380,9 @@ def _simulator_key(model: Model, road: Any, grid: np.ndarray, options: Mapping[s
     import hashlib
 
     try:
-        hash(road)
         settings = tuple(sorted(options.items()))
-        hash(settings)
-    except TypeError:
+        hash((road, settings))
+    except TypeError:  # a road with array fields, say: not kept
         return None
     digest = hashlib.sha256(grid.tobytes())
     for function in (model.rhs_eps, model.output_function_eps, model.jump_function):
@@ -404,16 +393,9 @@ def _simulator_key(model: Model, road: Any, grid: np.ndarray, options: Mapping[s
 
 def _simulator(model: Model, road: Any, grid: np.ndarray, options: Mapping[str, Any], width: float) -> ca.Function:
     """:func:`simulator_function` for :func:`simulate`, kept for the next run of the same."""
-    key = _simulator_key(model, road, grid, options, width)
-    if key is not None and key in _SIMULATORS:
-        return _SIMULATORS[key]
-    function = simulator_function(model, road, grid, name=f"{model.name}_simulate", tolerances=options, eps=width,
-                                  initial_state_input=True)
-    if key is not None:
-        _SIMULATORS[key] = function
-        while len(_SIMULATORS) > _SIMULATORS_SIZE:
-            _SIMULATORS.pop(next(iter(_SIMULATORS)))
-    return function
+    return remembered(_SIMULATORS, _simulator_key(model, road, grid, options, width),
+                      lambda: simulator_function(model, road, grid, name=f"{model.name}_simulate", tolerances=options,
+                                                 eps=width, initial_state_input=True), _SIMULATORS_SIZE)
 
 
 def prepare_simulation(

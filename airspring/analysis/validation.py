@@ -30,6 +30,7 @@ import numpy as np
 from airspring.analysis.simulation import Trajectory, remember_road_samples, simulate
 from airspring.errors import AirspringError
 from airspring.fit.identification import IdentificationResult
+from airspring.memo import remembered
 from airspring.numerics import sample_grid, trapezoid_mean_square
 from airspring.physics.gensys import build_air_quarter_car
 from airspring.physics.quarter_car import build_passive_quarter_car
@@ -157,20 +158,18 @@ def reference_simulations(problem: Any) -> dict[str, Trajectory | IntegratorFail
     problems' (the helper draws the figures against them later). A road the
     integrator cannot follow maps to an :class:`IntegratorFailure`.
     """
-    key = problem.content_key()
-    if key in _REFERENCES:
-        return dict(_REFERENCES[key])
     times = sample_grid(problem.horizon, problem.validation.sample_step)
-    passive = build_passive_quarter_car(smoothing="exact")
 
-    def one(road: Any) -> Trajectory:
-        return simulate(passive, problem.passive_parameters, road, times=times, tolerances=problem.validation.tolerances)
+    def every() -> dict[str, Trajectory | IntegratorFailure]:
+        passive = build_passive_quarter_car(smoothing="exact")
 
-    found = {name: _attempt(name, "passive", one, road) for name, road, measured in _roads(problem) if measured is None}
-    _REFERENCES[key] = found
-    while len(_REFERENCES) > 2:
-        _REFERENCES.pop(next(iter(_REFERENCES)))
-    return dict(found)
+        def one(road: Any) -> Trajectory:
+            return simulate(passive, problem.passive_parameters, road, times=times,
+                            tolerances=problem.validation.tolerances)
+
+        return {name: _attempt(name, "passive", one, road) for name, road, measured in _roads(problem) if measured is None}
+
+    return dict(remembered(_REFERENCES, problem.content_key(), every, 2))
 
 
 Task = tuple[str, str, "str | None"]

@@ -82,6 +82,7 @@ import casadi as ca
 import numpy as np
 
 from airspring.errors import ParameterError, SolveError
+from airspring.memo import remembered
 from airspring.physics.gensys import _resolve_constants, coefficient_expressions
 from airspring.physics.model import Model, check_smoothing, make_model, symbols
 from airspring.physics.quarter_car import tyre_force, tyre_kick
@@ -380,12 +381,9 @@ def _ratios(model: Model, states: np.ndarray, p: np.ndarray) -> dict[str, np.nda
     """The three volume ratios at the columns of ``states`` (n_states x N)."""
     columns = states.shape[1]
     function = ca.Function("volume_ratios", [model.x, model.p], [model.output_expressions[n] for n in VOLUME_RATIOS])
-    key = (function.serialize(), columns)
-    if key not in _RATIO_MAPS:
-        _RATIO_MAPS[key] = function.map("volume_ratios_map", "serial", columns, [1], [])  # p shared by every column
-        while len(_RATIO_MAPS) > 8:
-            _RATIO_MAPS.pop(next(iter(_RATIO_MAPS)))
-    evaluated = _RATIO_MAPS[key](states, p)
+    mapped = remembered(_RATIO_MAPS, (function.serialize(), columns),  # p shared by every column
+                        lambda: function.map("volume_ratios_map", "serial", columns, [1], []), 8)
+    evaluated = mapped(states, p)
     return {name: np.array(value, dtype=float).ravel() for name, value in zip(VOLUME_RATIOS, evaluated)}
 
 
