@@ -3,14 +3,18 @@
 Each is written once here: the trapezoidal weights of a measured target (in the
 NLP, the sensitivity analysis and the integrator's fit metrics), the uniform
 grid an identification is checked on, and the rule that says a scaled design
-coordinate sits at a bound of its box.
+coordinate sits at a bound of its box, and the call of a CasADi function whose
+outputs are wanted as numpy arrays.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 
-__all__ = ["trapezoid_weights", "trapezoid_mean_square", "sample_grid", "at_bounds", "AT_BOUND_TOLERANCE"]
+__all__ = ["trapezoid_weights", "trapezoid_mean_square", "sample_grid", "at_bounds", "AT_BOUND_TOLERANCE", "evaluate"]
 
 #: A scaled design coordinate within this of 0 or 1 is at a bound of its box.
 AT_BOUND_TOLERANCE = 1e-6
@@ -45,3 +49,45 @@ def at_bounds(theta: np.ndarray, names: tuple[str, ...]) -> dict[str, str]:
         elif value >= 1 - AT_BOUND_TOLERANCE:
             result[name] = "upper"
     return result
+
+
+def evaluate(function: Any, arguments: Sequence[Any]) -> list[np.ndarray]:
+    """``function(*arguments)`` of a ``casadi.Function``, its outputs as numpy arrays of their shapes.
+
+    The outputs are written straight into numpy arrays through CasADi's buffer
+    interface (``Function.buffer``): converting a DM to numpy goes element by
+    element, and a 20 s simulation's ten outputs on its 1 ms grid took 0.02 s
+    to convert, a third of the run on the sine road. A function with a sparse
+    input or output is called the ordinary way. Arguments are numbers or arrays
+    of the inputs' shapes (a scalar is broadcast).
+    """
+    n_in, n_out = function.n_in(), function.n_out()
+    if len(arguments) != n_in:
+        raise ValueError(f"{function.name()} takes {n_in} inputs; got {len(arguments)}")
+    dense = all(function.sparsity_in(i).is_dense() for i in range(n_in)) and all(
+        function.sparsity_out(i).is_dense() for i in range(n_out))
+    if not dense:
+        result = function(*arguments)
+        return [np.array(value) for value in (result if isinstance(result, (list, tuple)) else [result])]
+    buffer, trigger = function.buffer()
+    inputs = []  # kept alive until the call returns: the buffer holds pointers into them
+    for i, value in enumerate(arguments):
+        rows, columns = function.size_in(i)
+        given = np.asarray(value, dtype=float)
+        if given.size == 1:
+            array = np.full(rows * columns, float(given.reshape(-1)[0]))
+        elif given.size == rows * columns and (given.ndim < 2 or given.shape == (rows, columns)):
+            array = given.ravel(order="F").copy()  # CasADi stores a matrix column by column
+        else:
+            raise ValueError(f"{function.name()} input {function.name_in(i)!r} is {rows}x{columns}; "
+                             f"got shape {given.shape}")
+        inputs.append(array)
+        buffer.set_arg(i, memoryview(array))
+    outputs = []
+    for i in range(n_out):
+        rows, columns = function.size_out(i)
+        array = np.empty((columns, rows))  # row-major (columns, rows) is column-major (rows, columns)
+        buffer.set_res(i, memoryview(array))
+        outputs.append(array)
+    trigger()
+    return [array.T for array in outputs]

@@ -486,3 +486,26 @@ def test_a_simulator_is_built_once_and_kept(monkeypatch):
     cold = simulate_polytropic(car, parameters, Sine(), times=times, tolerances=tolerances)
     assert len(built) > count
     np.testing.assert_array_equal(warm["body_displacement"], cold["body_displacement"])
+
+
+def test_evaluate_writes_the_outputs_the_ordinary_call_gives():
+    import casadi as ca
+    import numpy as np
+
+    from airspring.numerics import evaluate
+
+    x, a = ca.SX.sym("x", 2, 3), ca.SX.sym("a")
+    f = ca.Function("f", [x, a], [a * x, ca.sum2(x), ca.vec(x).T])
+    value = np.arange(6.0).reshape(2, 3)
+    ordinary = [np.array(v) for v in f(value, 2.0)]
+    written = evaluate(f, [value, 2.0])
+    assert [w.shape for w in written] == [(2, 3), (2, 1), (1, 6)]
+    for w, o in zip(written, ordinary):
+        np.testing.assert_array_equal(w, o)
+    # a scalar is broadcast to its input's shape, a vector fills a column
+    np.testing.assert_array_equal(evaluate(f, [1.0, 3.0])[0], np.full((2, 3), 3.0))
+    with pytest.raises(ValueError, match="input 'i0' is 2x3; got shape \\(4,\\)"):
+        evaluate(f, [np.ones(4), 1.0])
+    # a sparse output: the ordinary call
+    g = ca.Function("g", [a], [ca.diag(ca.vertcat(a, 2 * a))])
+    np.testing.assert_array_equal(evaluate(g, [1.5])[0], np.diag([1.5, 3.0]))

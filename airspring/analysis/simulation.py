@@ -33,6 +33,7 @@ import numpy as np
 
 from airspring.errors import ParameterError, SolveError
 from airspring.memo import remembered
+from airspring.numerics import evaluate
 from airspring.physics.model import Model
 
 __all__ = ["Trajectory", "simulate", "simulator_function", "RoadShape", "DEFAULT_TOLERANCES", "remember_road_samples",
@@ -475,12 +476,13 @@ def simulate(
     shape = RoadShape(road)
     function = _simulator(model, road, grid, options, width)
     try:
-        result = function(*p, *shape.values().values(), state)
+        result = evaluate(function, [*p, *shape.values().values(), state])
     except RuntimeError as error:
         raise SolveError(
             f"CVODES failed for {model.name} on road {road.name!r} over [{grid[0]:g}, {grid[-1]:g}] s: {error}"
         ) from error
-    _, road_z, road_v, samples, *evaluated = (np.array(value) for value in result)
+    _, road_z, road_v, samples, *evaluated = result
+    samples = np.ascontiguousarray(samples)
     if options.get("max_step_size") is None and shape.step_limit:
         options["max_step_size"] = shape.step_limit
     return Trajectory(

@@ -83,6 +83,7 @@ import numpy as np
 
 from airspring.errors import ParameterError, SolveError
 from airspring.memo import remembered
+from airspring.numerics import evaluate
 from airspring.physics.gensys import _resolve_constants, coefficient_expressions
 from airspring.physics.model import Model, check_smoothing, make_model, symbols
 from airspring.physics.quarter_car import tyre_force, tyre_kick
@@ -383,7 +384,7 @@ def _ratios(model: Model, states: np.ndarray, p: np.ndarray) -> dict[str, np.nda
     function = ca.Function("volume_ratios", [model.x, model.p], [model.output_expressions[n] for n in VOLUME_RATIOS])
     mapped = remembered(_RATIO_MAPS, (function.serialize(), columns),  # p shared by every column
                         lambda: function.map("volume_ratios_map", "serial", columns, [1], []), 8)
-    evaluated = mapped(states, p)
+    evaluated = evaluate(mapped, [states, p])
     return {name: np.array(value, dtype=float).ravel() for name, value in zip(VOLUME_RATIOS, evaluated)}
 
 
