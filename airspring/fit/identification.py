@@ -63,8 +63,12 @@ WARM_START_OPTIONS: dict[str, Any] = {
 #: Ipopt options of the first solve after a converged first-horizon stage, which starts at that
 #: stage's design: its active bounds are pushed in by 1e-4 of the box instead of 1e-2 (which the
 #: solve then has to undo), and the barrier starts at 1e-4. On the article's case 6 iterations
-#: on the 20 s instead of 8, the same optimum (docs/performance.md).
-NEAR_START_OPTIONS: dict[str, Any] = {"bound_push": 1e-4, "bound_frac": 1e-4, "mu_init": 1e-4}
+#: on the 20 s instead of 8, the same optimum (docs/performance.md). ``constr_mult_init_max`` 0:
+#: the constraint multipliers start at zero instead of Ipopt's least-squares estimate, which
+#: costs a factorisation of the KKT matrix (0.1 s on the article's 20 s) and, from this start,
+#: changes neither the iterations nor the optimum.
+NEAR_START_OPTIONS: dict[str, Any] = {"bound_push": 1e-4, "bound_frac": 1e-4, "mu_init": 1e-4,
+                                      "constr_mult_init_max": 0.0}
 
 
 @dataclass(frozen=True, eq=False)
