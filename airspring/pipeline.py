@@ -264,10 +264,11 @@ def run(
 ) -> RunReport:
     """Identify, check by the integrator, analyse, build the ``result.json`` document.
 
-    A single start uses both cores: while Ipopt solves (one core), a helper
-    process simulates the passive car for the integrator check and loads the
-    figure code (with ``write``, it also builds the simulators of the air car's
-    exact runs). Then, with ``write``, the helper makes the exact runs and draws
+    A single start uses both cores: a helper process solves the first seconds of
+    every road (the continuation's first-horizon stage) while this one builds the
+    full horizon's NLP; while Ipopt solves that (one core), the helper simulates
+    the passive car for the integrator check and loads the figure code (with
+    ``write``, it also builds the simulators of the air car's exact runs). Then, with ``write``, the helper makes the exact runs and draws
     the figures from them while this process makes the check's other runs and
     writes the CSVs; without it, the check's runs are shared between the two.
 
@@ -337,6 +338,11 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
     from airspring.fit.identification import identify
     from airspring.output.document import result_document
 
+    first = None
+    if helper is not None and not options.multistart:  # the first seconds solved there while this process builds
+        from airspring.fit.identification import solve_first_horizon
+
+        first = helper.submit(solve_first_horizon, problem)
     references = helper.submit(reference_simulations, problem) if helper is not None else None
     if helper is not None:
         helper.submit(_warm_up)
@@ -364,7 +370,7 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
         report.result = report.multistart.best
     else:
         try:
-            report.result = identify(problem, printer=printer)
+            report.result = identify(problem, printer=printer, first_horizon=first)
         except AirspringError as error:
             message = " ".join(str(error).split())
             raise with_context(error, f"{problem.source}: the identification could not be built or solved: {message}; "

@@ -78,3 +78,54 @@ def test_a_failed_first_stage_leaves_the_full_solve_as_without_it(article, monke
     assert result.objective == without.objective
     assert result.design == without.design
     assert result.nit == without.nit + 1
+
+
+@pytest.mark.slow
+def test_the_first_stage_solved_in_another_process_gives_the_same_result(article):
+    import concurrent.futures
+    import multiprocessing
+
+    problem = article.with_options(horizon=4.0, continuation={"first_horizon": 1.0})
+    identification.clear_cache()
+    here = identify(problem)
+    identification.clear_cache()
+    lines = []
+    with concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as pool:
+        future = pool.submit(identification.solve_first_horizon, problem)
+        there = identify(problem, first_horizon=future, printer=lines.append)
+    assert here.success and there.success, (here.message, there.message)
+    # the same solves in the same order: every number equal, not only close
+    assert there.design == here.design and there.objective == here.objective
+    assert [(s["stage"], s["iterations"], s["objective"]) for s in there.stages] == [
+        (s["stage"], s["iterations"], s["objective"]) for s in here.stages]
+    assert there.history == here.history and there.message == here.message
+    assert there.diagnostics["initial_infeasibility"] == here.diagnostics["initial_infeasibility"]
+    # the other process's iterations are printed when they arrive, then this one's
+    assert lines == [identification.progress_line(record) for record in here.history]
+
+
+@pytest.mark.slow
+def test_a_first_stage_that_failed_elsewhere_is_solved_here(article):
+    import concurrent.futures
+
+    problem = article.with_options(horizon=4.0, continuation={"first_horizon": 1.0})
+    identification.clear_cache()
+    here = identify(problem)
+    lost = concurrent.futures.Future()
+    lost.set_exception(concurrent.futures.process.BrokenProcessPool("the helper died"))
+    identification.clear_cache()
+    again = identify(problem, first_horizon=lost)
+    assert again.success and again.design == here.design and again.nit == here.nit
+
+
+def test_a_first_stage_of_another_problem_is_refused(article):
+    from airspring.errors import ParameterError
+
+    problem = article.with_options(horizon=4.0, continuation={"first_horizon": 1.0})
+    made = identification.FirstHorizon(stages=({"stage": "first 1 s", "success": True, "status": "Solve_Succeeded",
+                                                 "iterations": 1},), records=(), initial_infeasibility=0.0,
+                                       design=dict(problem.design.initial), converged=True, problem_key="another")
+    with pytest.raises(ParameterError, match="first_horizon was solved for another problem or initial design"):
+        identify(problem, first_horizon=made)
+    # a plan without a first-horizon stage has nothing to solve elsewhere
+    assert identification.solve_first_horizon(problem.with_options(continuation={"first_horizon": 0.0})) is None

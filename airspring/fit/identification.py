@@ -29,6 +29,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from airspring.errors import ParameterError
 from airspring.fit.collocation import CollocationTrajectory, Mesh
 from airspring.fit.transcription import Transcription
 from airspring.numerics import at_bounds, sample_grid
@@ -50,6 +51,9 @@ __all__ = [
     "WARM_START_OPTIONS",
     "NEAR_START_OPTIONS",
     "clear_cache",
+    "FirstHorizon",
+    "solve_first_horizon",
+    "progress_line",
 ]
 
 WARM_START_OPTIONS: dict[str, Any] = {
@@ -162,8 +166,14 @@ class _Progress(ca.Callback):
         record = {"stage": self.stage, "iteration": iteration, "objective": objective, "inf_pr": violation}
         self.records.append(record)
         if self.printer is not None:
-            self.printer(f"{self.stage:>10s} {iteration:4d}  objective {objective:.6e}  inf_pr {violation:.2e}")
+            self.printer(progress_line(record))
         return [0]
+
+
+def progress_line(record: Mapping[str, Any]) -> str:
+    """One iteration of the live log, from its record (:class:`_Progress`)."""
+    return (f"{record['stage']:>10s} {record['iteration']:4d}  objective {record['objective']:.6e}  "
+            f"inf_pr {record['inf_pr']:.2e}")
 
 
 
@@ -280,6 +290,7 @@ def identify(
     *,
     initial_design: Mapping[str, float] | None = None,
     printer: Callable[[str], None] | None = None,
+    first_horizon: Any = None,
 ) -> IdentificationResult:
     """Identify the air-spring design whose body response best matches the target.
 
@@ -294,6 +305,13 @@ def identify(
         Overrides the problem's initial guess (used by multistart).
     printer : callable, optional
         Receives one line per Ipopt iteration (``print`` for a live log).
+    first_horizon : FirstHorizon or a future of one, optional
+        The first-horizon stage of the continuation, solved elsewhere by
+        :func:`solve_first_horizon` with the same problem and initial design
+        (another process, on the second core): this process builds the full
+        horizon's NLP meanwhile, then carries on from that stage's design. The
+        same solve as made here, so the same result. If the future fails (its
+        process died), the stage is solved here.
 
     Returns
     -------
@@ -304,8 +322,8 @@ def identify(
     """
     guess = dict(problem.design.initial if initial_design is None else initial_design)
     if not problem.static_load:
-        return _identify_once(problem, guess, printer, "")
-    free = _identify_once(problem.with_options(static_load=False), guess, printer, "free ")
+        return _identify_once(problem, guess, printer, "", first_horizon)
+    free = _identify_once(problem.with_options(static_load=False), guess, printer, "free ", first_horizon)
     start = problem.static_load_start(free.design if free.success else guess)
     loaded = _identify_once(problem, start, printer, "static-load ")
     return _with_free_case(problem, loaded, free)
@@ -497,6 +515,87 @@ def clear_cache() -> None:
     _LEVELS.clear()
 
 
+@dataclass(frozen=True)
+class FirstHorizon:
+    """What the first-horizon stage of the continuation found: its records, and the design the
+    full horizon starts from when it converged (:func:`solve_first_horizon`).
+
+    ``problem_key`` names the problem and initial design it was solved for, so that
+    :func:`identify` refuses a stage made for another."""
+
+    stages: tuple[dict[str, Any], ...]
+    records: tuple[dict[str, Any], ...]
+    initial_infeasibility: float
+    design: dict[str, float]
+    converged: bool
+    problem_key: str
+
+
+def _problem_key(problem: Problem, guess: Mapping[str, float]) -> str:
+    import hashlib
+
+    digest = hashlib.sha256(problem.content_key())
+    digest.update(repr(sorted((k, float(v)) for k, v in guess.items())).encode())
+    return digest.hexdigest()
+
+
+def _first_horizon_of(level: _Level, problem_key: str) -> FirstHorizon:
+    return FirstHorizon(
+        stages=tuple(level.stages),
+        records=tuple(level.records),
+        initial_infeasibility=float(level.start["initial_infeasibility"]),
+        design=level.transcription.design_of(np.array(level.solution["x"]))[1],
+        converged=bool(level.stages[-1]["success"]),
+        problem_key=problem_key,
+    )
+
+
+def solve_first_horizon(problem: Problem, *, initial_design: Mapping[str, float] | None = None) -> FirstHorizon | None:
+    """The first-horizon stage of :func:`identify`'s continuation alone, or None when its plan has none.
+
+    Made for another process: :func:`airspring.pipeline.run` solves it on the
+    second core while the first builds the full horizon's NLP, and hands the
+    future to ``identify(problem, first_horizon=...)``. It is the solve
+    :func:`identify` would make itself (with a static load, that of the free
+    case, which comes first), so the result is the same.
+    """
+    guess = dict(problem.design.initial if initial_design is None else initial_design)
+    prefix = ""
+    if problem.static_load:
+        problem, prefix = problem.with_options(static_load=False), "free "
+    plan = continuation(problem)
+    if plan[0].required:
+        return None
+    level = _solve_level(problem, plan[0], guess, models(problem), None, prefix, {"build": 0.0, "solve": 0.0})
+    return _first_horizon_of(level, _problem_key(problem, guess))
+
+
+def _first_elsewhere(first: Any, key: str, problem: Problem, following: Stage, cars: tuple[Model, Model],
+                     printer: Callable[[str], None] | None, clock: dict[str, float]) -> FirstHorizon | None:
+    """Build the level after the first-horizon stage here, then take that stage's outcome from
+    ``first`` (a :class:`FirstHorizon` or its future). None if its process failed: the stage is
+    then solved here. Its iterations are printed when it arrives."""
+    tick = time.perf_counter()
+    solved = stage_problem(problem, following)
+    _LEVELS.give_back(solved, following, _LEVELS.take(solved, following, cars, printer, near=True))
+    clock["build"] += time.perf_counter() - tick
+    tick = time.perf_counter()
+    try:
+        outcome = first.result() if hasattr(first, "result") else first
+    except Exception:  # the other process is gone (killed, out of memory): solved here instead
+        outcome = None
+    clock["solve"] += time.perf_counter() - tick  # waiting for a solve
+    if outcome is None:
+        return None
+    if not isinstance(outcome, FirstHorizon) or outcome.problem_key != key:
+        raise ParameterError("identify: first_horizon was solved for another problem or initial design than "
+                             "this one; give solve_first_horizon(problem, initial_design=...) of the same")
+    if printer is not None:
+        for record in outcome.records:
+            printer(progress_line(record))
+    return outcome
+
+
 def _road_fits(problem: Problem, transcription: Transcription, x: np.ndarray, p: np.ndarray) -> tuple[RoadFit, ...]:
     """The fit on every road from the collocation solution."""
     sample_times = sample_grid(problem.horizon, problem.validation.sample_step)
@@ -528,9 +627,11 @@ def _road_fits(problem: Problem, transcription: Transcription, x: np.ndarray, p:
 
 
 def _identify_once(
-    problem: Problem, guess: dict[str, float], printer: Callable[[str], None] | None, prefix: str
+    problem: Problem, guess: dict[str, float], printer: Callable[[str], None] | None, prefix: str,
+    first: Any = None,
 ) -> IdentificationResult:
-    """The continuation of the module notes from one starting design."""
+    """The continuation of the module notes from one starting design (``first``: the
+    first-horizon stage solved elsewhere, :func:`identify`)."""
     clock = {"build": 0.0, "solve": 0.0}
     tick = time.perf_counter()
     cars = models(problem)
@@ -538,24 +639,34 @@ def _identify_once(
     clock["build"] += time.perf_counter() - tick
     design, stages, records, infeasibility, level = guess, [], [], [], None
     solved, redone, first_note, near = 0, [], "", False
-    for stage in plan:
+    for index, stage in enumerate(plan):
+        if not stage.required:  # a first-horizon stage: its design starts the next one if it converged
+            outcome = None
+            if first is not None and index + 1 < len(plan):
+                outcome = _first_elsewhere(first, _problem_key(problem, guess), problem, plan[index + 1], cars,
+                                           printer, clock)
+            if outcome is None:
+                outcome = _first_horizon_of(_solve_level(problem, stage, design, cars, printer, prefix, clock),
+                                            _problem_key(problem, guess))
+            stages += outcome.stages
+            records += outcome.records
+            infeasibility.append(outcome.initial_infeasibility)
+            used = ("its design started the full horizon" if outcome.converged
+                    else "the full horizon started from the guess")
+            first_note = (f"; the first {stage.horizon:g} s of every road solved first: "
+                          f"{outcome.stages[-1]['status']} in {sum(s['iterations'] for s in outcome.stages)} "
+                          f"iterations, {used}")
+            if outcome.converged:
+                design, near = dict(outcome.design), True
+            continue
         level = _solve_level(problem, stage, design, cars, printer, prefix, clock, near=near)
         near = False
         stages += level.stages
         records += level.records
         infeasibility.append(level.start["initial_infeasibility"])
         converged = level.stages[-1]["success"]
-        if not stage.required:  # a first-horizon stage: its design starts the next one if it converged
-            used = "its design started the full horizon" if converged else "the full horizon started from the guess"
-            first_note = (f"; the first {stage.horizon:g} s of every road solved first: "
-                          f"{level.stages[-1]['status']} in {sum(s['iterations'] for s in level.stages)} iterations, "
-                          f"{used}")
-            if not converged:
-                continue
-            near = True
-        else:
-            solved += sum(s["success"] for s in level.stages)  # a failed Gauss-Newton attempt redone exactly counts once
-            redone += [s["stage"] for s in level.stages if not s["success"]]
+        solved += sum(s["success"] for s in level.stages)  # a failed Gauss-Newton attempt redone exactly counts once
+        redone += [s["stage"] for s in level.stages if not s["success"]]
         design = level.transcription.design_of(np.array(level.solution["x"]))[1]
         if not converged:
             break
