@@ -352,3 +352,19 @@ def test_exact_model_does_not_depend_on_eps_and_smooth_one_does():
     assert_allclose(
         np.array(exact.rhs_eps(x, u, p, 1.0)).ravel(), np.array(exact.rhs_eps(x, u, p, 1e-6)).ravel(), rtol=0, atol=0
     )
+
+
+def test_the_output_map_shares_p_and_eps_and_is_kept():
+    car = build_passive_quarter_car(smoothing="smooth", eps=1e-3)
+    columns = 5
+    mapped = car.output_map(columns)
+    assert car.output_map(columns) is mapped  # kept: making it costs 0.02 s at 20,001 columns
+    x = random_states(columns, car.n_states, seed=3).T
+    u = np.vstack([np.linspace(-0.1, 0.1, columns), np.linspace(0.5, -0.5, columns)])
+    p = 1.0 + np.arange(len(car.parameters), dtype=float)  # positive masses, stiffnesses, ...
+    together = [np.array(v) for v in mapped(x, u, p, 2e-3)]
+    for k in range(columns):  # column by column, the unmapped function at the same p and eps
+        alone = car.output_function_eps(x[:, k], u[:, k], p, 2e-3)
+        alone = alone if isinstance(alone, (list, tuple)) else [alone]
+        for whole, one in zip(together, alone):
+            assert_allclose(whole[:, k], np.array(one).ravel(), rtol=0, atol=0)

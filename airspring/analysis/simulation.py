@@ -285,7 +285,7 @@ def simulator_function(
     affine = _AffinePieces(model, width, options, name)
     for index, (t_a, t_b, k) in enumerate(shape.pieces(grid[0], grid[-1])):
         inside = np.nonzero((grid > t_a) & (grid <= t_b))[0]
-        outputs_at = [float(grid[i]) for i in inside]
+        outputs_at = grid[inside].tolist()
         if not outputs_at or outputs_at[-1] < t_b:
             outputs_at.append(t_b)
         z, v = shape.piece(t, k)
@@ -305,7 +305,7 @@ def simulator_function(
     samples = ca.horzcat(*blocks)
     z_grid, v_grid = shape.on_grid(road_inputs, grid)
     n = grid.size
-    evaluated = model.output_function_eps.map(n)(samples, ca.vertcat(z_grid, v_grid), ca.repmat(p, 1, n), width)
+    evaluated = model.output_map(n)(samples, ca.vertcat(z_grid, v_grid), p, width)
     evaluated = evaluated if isinstance(evaluated, (list, tuple)) else [evaluated]
     outputs = [ca.MX(ca.DM(grid).T), z_grid, v_grid, samples, *evaluated]
     inputs = [*parameters.values(), *road_inputs.values()] + ([x0] if initial_state_input else [])
@@ -350,7 +350,7 @@ class _AffinePieces:
 
     def __call__(self, state: Any, p: Any, piece: ca.Function, road_inputs: Mapping[str, Any], t_a: float,
                  outputs_at: list[float]) -> Any:
-        grid = tuple(round(t - t_a, 12) for t in outputs_at)
+        grid = tuple(np.round(np.asarray(outputs_at) - t_a, 12).tolist())
         start, rate = piece(t_a, *road_inputs.values())
         return self._integrator(grid)(x0=state, p=ca.vertcat(p, start, rate))["xf"]
 

@@ -291,11 +291,22 @@ def _air_car(problem: Any, name: str, smoothing: str, eps: float, model: str | N
     is the polytropic one."""
     road = {n: r for n, r, _ in _roads(problem)}[name]
     model = problem.air_spring_model if model is None else model
+    key = (model, smoothing, float(eps), tuple(sorted((k, float(v)) for k, v in problem.constants.items())))
+    car = remembered(_AIR_CARS, key, lambda: _build_air_car(problem.constants, smoothing, eps, model), 8)
+    return road, car, model == "polytropic"
+
+
+#: The air cars of the last few checks, by model, smoothing, width and constants: one car serves
+#: every road of a check, and keeps what its simulators share (the output map, Model.output_map).
+_AIR_CARS: dict[tuple, Any] = {}
+
+
+def _build_air_car(constants: Any, smoothing: str, eps: float, model: str) -> Any:
     if model == "polytropic":
         from airspring.physics.polytropic import build_polytropic_quarter_car
 
-        return road, build_polytropic_quarter_car(problem.constants, smoothing=smoothing, eps=eps), True
-    return road, build_air_quarter_car(problem.constants, smoothing=smoothing, eps=eps), False
+        return build_polytropic_quarter_car(constants, smoothing=smoothing, eps=eps)
+    return build_air_quarter_car(constants, smoothing=smoothing, eps=eps)
 
 
 def prepare_air_simulations(problem: Any, eps: float, tasks: Sequence[Task]) -> None:

@@ -140,6 +140,18 @@ class Model:
             list(self.outputs),
         )
 
+    def output_map(self, columns: int) -> ca.Function:
+        """:attr:`output_function_eps` mapped over ``columns`` columns of ``x`` and ``u``, with
+        ``p`` and ``eps`` shared by every column. Kept for the model's last few numbers of
+        columns: making the map costs 0.02 s at 20,001 columns, as much as integrating the sine
+        road, and a check simulates one model on every road."""
+        maps = self.__dict__.setdefault("_output_maps", {})
+        if columns not in maps:
+            maps[columns] = self.output_function_eps.map(f"{self.name}_outputs_map", "serial", columns, [2, 3], [])
+            while len(maps) > 4:
+                maps.pop(next(iter(maps)))
+        return maps[columns]
+
     @cached_property
     def jump_function(self) -> ca.Function:
         """``x_plus = jump(x, jump_size, p)``: the state just after a road jump."""

@@ -438,9 +438,21 @@ def prepare_polytropic(model: Model, road: Any, *, times: Sequence[float] | np.n
 
     if model.settings.get("air_spring") != "polytropic":
         raise ParameterError(f"prepare_polytropic needs the polytropic car; got {model.name}")
+    prepare_simulation(_locator(model), road, times=times, duration=duration, eps=eps, tolerances=tolerances)
+
+
+#: The domain-locating copies of the last few polytropic cars, by constants, smoothing and width:
+#: one copy serves every road (and keeps what its simulators share, ``Model.output_map``).
+_LOCATORS: dict[tuple, Model] = {}
+
+
+def _locator(model: Model) -> Model:
+    """The domain-locating copy of a polytropic ``model`` (:func:`simulate_polytropic`)."""
     settings = model.settings
-    locator = _build(settings["constants"], settings["smoothing"], settings["eps"], "rest")
-    prepare_simulation(locator, road, times=times, duration=duration, eps=eps, tolerances=tolerances)
+    key = (tuple(sorted((k, float(v)) for k, v in settings["constants"].items())), settings["smoothing"],
+           float(settings["eps"]))
+    return remembered(_LOCATORS, key, lambda: _build(settings["constants"], settings["smoothing"], settings["eps"],
+                                                     "rest"), 4)
 
 
 def simulate_polytropic(
@@ -487,9 +499,7 @@ def simulate_polytropic(
                     f"{model.name}: the initial state is outside the air spring's domain: {_outside_text(ratios, 0)}"
                 )
         arguments["initial_state"] = start
-    settings = model.settings
-    locator = _build(settings["constants"], settings["smoothing"], settings["eps"], "rest")
-    located = simulate(locator, parameters, road, **arguments)
+    located = simulate(_locator(model), parameters, road, **arguments)
     states = np.vstack([np.asarray(located.states[n], dtype=float) for n in model.states])
     ratios = _ratios(model, states, p)  # once, for the domain and for the margin
     check_volumes(model, parameters, located, road=name, ratios=ratios)
