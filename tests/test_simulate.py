@@ -509,3 +509,20 @@ def test_evaluate_writes_the_outputs_the_ordinary_call_gives():
     # a sparse output: the ordinary call
     g = ca.Function("g", [a], [ca.diag(ca.vertcat(a, 2 * a))])
     np.testing.assert_array_equal(evaluate(g, [1.5])[0], np.diag([1.5, 3.0]))
+
+
+@pytest.mark.parametrize("road_name", ["sine", "square"])
+def test_the_checks_adams_runs_agree_with_a_tight_bdf_run(article, road_name):
+    """The check integrates the air car by Adams-Moulton (validation.AIR_INTEGRATOR_OPTIONS) at its
+    tolerances (reltol 1e-8): against BDF at reltol 1e-12 the body displacement agrees within
+    1e-7 m (measured 5e-9 m on the sine road, 2e-8 m on the square at the article's optimum)."""
+    from airspring.analysis.validation import AIR_INTEGRATOR_OPTIONS, air_simulation, air_tolerances
+
+    design = dict(article.design.initial)
+    run = air_simulation(article, design, road_name, "exact", 1e-3)
+    assert run.settings["linear_multistep_method"] == AIR_INTEGRATOR_OPTIONS["linear_multistep_method"] == "adams"
+    assert air_tolerances(article)["reltol"] == article.validation.reltol
+    road = {case.name: case.road for case in article.roads}[road_name]
+    tight = simulate(build_air_quarter_car(article.constants, smoothing="exact"), {**design, **article.vehicle_parameters},
+                     road, times=run.time, tolerances={"reltol": 1e-12, "abstol": 1e-14})
+    assert np.max(np.abs(run["body_displacement"] - tight["body_displacement"])) < 1e-7

@@ -5,7 +5,9 @@ variable-order, variable-step BDF with Newton iterations. Both cars are stiff
 in places (the tyre mode near 11 Hz beside a 1 Hz body mode; the pipe-air branch
 of a design with a light pipe-air mass ``M``), which rules out explicit
 Runge-Kutta; BDF takes any of them at tight tolerances without tuning, and it is
-a method independent of the collocation it validates.
+a method independent of the collocation it validates. The options may choose
+CVODES's Adams-Moulton method instead (``linear_multistep_method``), which the
+identification's check uses for the air car (``validation.AIR_INTEGRATOR_OPTIONS``).
 
 An exact road jumps (square, sawtooth). The integrator is never stepped across
 a jump: the horizon is split at the road's jump times, each smooth piece is

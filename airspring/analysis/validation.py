@@ -48,6 +48,8 @@ __all__ = [
     "check_tasks",
     "exact_tasks",
     "prepare_air_simulations",
+    "air_tolerances",
+    "AIR_INTEGRATOR_OPTIONS",
     "fit_metrics",
     "NRMSE_AGREEMENT",
     "AIR_MODELS",
@@ -282,8 +284,25 @@ def air_simulation(problem: Any, design: dict[str, float], name: str, smoothing:
     if polytropic:
         from airspring.physics.polytropic import simulate_polytropic
 
-        return simulate_polytropic(car, parameters, road, times=times, tolerances=problem.validation.tolerances)
-    return simulate(car, parameters, road, times=times, tolerances=problem.validation.tolerances)
+        return simulate_polytropic(car, parameters, road, times=times, tolerances=air_tolerances(problem))
+    return simulate(car, parameters, road, times=times, tolerances=air_tolerances(problem))
+
+
+#: CVODES's method for the air car's runs of the check: Adams-Moulton (Newton iterations), not
+#: the default BDF. Measured at the check's tolerances on the article's design, eight
+#: Latin-hypercube designs (exact, smooth and polytropic, sine and square roads) and eight
+#: corners of the box (pipe-air mass M down to 0.02 kg, square road): a run took 0.42-1.38
+#: times as long (median about 0.76), and it was as close or closer to a run at reltol 1e-12
+#: (the article's design on the sine road: 5e-9 m against 2e-8 m). The passive car's runs
+#: keep BDF, which is faster on it (0.05 s against 0.08 s on the square road).
+#: docs/performance.md, fifth pass.
+AIR_INTEGRATOR_OPTIONS: dict[str, str] = {"linear_multistep_method": "adams"}
+
+
+def air_tolerances(problem: Any) -> dict[str, Any]:
+    """The CVODES options of the air car's runs of the check: the problem's tolerances and
+    :data:`AIR_INTEGRATOR_OPTIONS`."""
+    return {**problem.validation.tolerances, **AIR_INTEGRATOR_OPTIONS}
 
 
 def _air_car(problem: Any, name: str, smoothing: str, eps: float, model: str | None) -> tuple[Any, Any, bool]:
@@ -320,7 +339,7 @@ def prepare_air_simulations(problem: Any, eps: float, tasks: Sequence[Task]) -> 
         road, car, polytropic = _air_car(problem, name, smoothing, eps, model)
         prepare = prepare_polytropic if polytropic else prepare_simulation
         try:
-            prepare(car, road, times=times, tolerances=problem.validation.tolerances)
+            prepare(car, road, times=times, tolerances=air_tolerances(problem))
         except AirspringError:  # the run itself will say what is wrong
             pass
 
