@@ -37,3 +37,9 @@ def remembered(memo: dict[Any, Any], key: Hashable | None, compute: Callable[[],
         except (RuntimeError, StopIteration):  # another thread changed it meanwhile
             break
     return value
+
+
+def number_key(values: Any) -> tuple:
+    """A mapping of names to numbers as a hashable key for :func:`remembered`: its items sorted,
+    the values as floats (a model's constants, say)."""
+    return tuple(sorted((name, float(value)) for name, value in values.items()))

@@ -30,7 +30,7 @@ import numpy as np
 from airspring.analysis.simulation import Trajectory, remember_road_samples, simulate
 from airspring.errors import AirspringError
 from airspring.fit.identification import IdentificationResult
-from airspring.memo import remembered
+from airspring.memo import number_key, remembered
 from airspring.numerics import sample_grid, trapezoid_mean_square
 from airspring.physics.gensys import build_air_quarter_car
 from airspring.physics.quarter_car import build_passive_quarter_car
@@ -310,7 +310,7 @@ def _air_car(problem: Any, name: str, smoothing: str, eps: float, model: str | N
     is the polytropic one."""
     road = {n: r for n, r, _ in _roads(problem)}[name]
     model = problem.air_spring_model if model is None else model
-    key = (model, smoothing, float(eps), tuple(sorted((k, float(v)) for k, v in problem.constants.items())))
+    key = (model, smoothing, float(eps), number_key(problem.constants))
     car = remembered(_AIR_CARS, key, lambda: _build_air_car(problem.constants, smoothing, eps, model), 8)
     return road, car, model == "polytropic"
 

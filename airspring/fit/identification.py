@@ -641,13 +641,11 @@ def _identify_once(
     solved, redone, first_note, near = 0, [], "", False
     for index, stage in enumerate(plan):
         if not stage.required:  # a first-horizon stage: its design starts the next one if it converged
-            outcome = None
+            outcome, key = None, _problem_key(problem, guess)
             if first is not None and index + 1 < len(plan):
-                outcome = _first_elsewhere(first, _problem_key(problem, guess), problem, plan[index + 1], cars,
-                                           printer, clock)
+                outcome = _first_elsewhere(first, key, problem, plan[index + 1], cars, printer, clock)
             if outcome is None:
-                outcome = _first_horizon_of(_solve_level(problem, stage, design, cars, printer, prefix, clock),
-                                            _problem_key(problem, guess))
+                outcome = _first_horizon_of(_solve_level(problem, stage, design, cars, printer, prefix, clock), key)
             stages += outcome.stages
             records += outcome.records
             infeasibility.append(outcome.initial_infeasibility)

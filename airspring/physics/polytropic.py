@@ -82,7 +82,7 @@ import casadi as ca
 import numpy as np
 
 from airspring.errors import ParameterError, SolveError
-from airspring.memo import remembered
+from airspring.memo import number_key, remembered
 from airspring.numerics import evaluate
 from airspring.physics.gensys import _resolve_constants, coefficient_expressions
 from airspring.physics.model import Model, check_smoothing, make_model, symbols
@@ -449,8 +449,7 @@ _LOCATORS: dict[tuple, Model] = {}
 def _locator(model: Model) -> Model:
     """The domain-locating copy of a polytropic ``model`` (:func:`simulate_polytropic`)."""
     settings = model.settings
-    key = (tuple(sorted((k, float(v)) for k, v in settings["constants"].items())), settings["smoothing"],
-           float(settings["eps"]))
+    key = (number_key(settings["constants"]), settings["smoothing"], float(settings["eps"]))
     return remembered(_LOCATORS, key, lambda: _build(settings["constants"], settings["smoothing"], settings["eps"],
                                                      "rest"), 4)
 
