@@ -3,8 +3,9 @@
 Each is written once here: the trapezoidal weights of a measured target (in the
 NLP, the sensitivity analysis and the integrator's fit metrics), the uniform
 grid an identification is checked on, and the rule that says a scaled design
-coordinate sits at a bound of its box, and the call of a CasADi function whose
-outputs are wanted as numpy arrays.
+coordinate sits at a bound of its box, the call of a CasADi function whose
+outputs are wanted as numpy arrays, and a cubic spline through uniform samples
+built in linear time.
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["trapezoid_weights", "trapezoid_mean_square", "sample_grid", "at_bounds", "AT_BOUND_TOLERANCE", "evaluate"]
+__all__ = ["trapezoid_weights", "trapezoid_mean_square", "sample_grid", "at_bounds", "AT_BOUND_TOLERANCE", "evaluate",
+           "uniform_cubic_spline", "SPLINE_REACH"]
 
 #: A scaled design coordinate within this of 0 or 1 is at a bound of its box.
 AT_BOUND_TOLERANCE = 1e-6
@@ -91,3 +93,42 @@ def evaluate(function: Any, arguments: Sequence[Any]) -> list[np.ndarray]:
         outputs.append(array)
     trigger()
     return [array.T for array in outputs]
+
+
+#: Samples beyond each end of a :func:`uniform_cubic_spline`'s domain: the 28 its prefilter reads
+#: (the filter's weights fall by ``2 - sqrt(3)`` per sample, below 1e-16 of the centre's after
+#: 28), and one where not every cubic B-spline is there.
+SPLINE_REACH = 29
+
+_PREFILTER = SPLINE_REACH - 1
+_SPLINE_POLE = 3.0**0.5 - 2.0
+
+
+def uniform_cubic_spline(name: str, start: float, step: float, values: np.ndarray) -> Any:
+    """``t -> (s(t), s'(t))``: the cubic B-spline through uniform samples, and its derivative.
+
+    ``values[i]`` is the function at ``start + i step``. The spline is defined from
+    the sample :data:`SPLINE_REACH` to the one as far from the end, and interpolates
+    every sample there; the outer samples only feed the prefilter. Its
+    coefficients solve the interpolation condition ``(c[i-1] + 4 c[i] + c[i+1]) / 6
+    = y[i]`` exactly, by the inverse filter ``c[i] = sqrt(3) sum_j (sqrt(3) - 2)^|j|
+    y[i+j]`` (Unser, Aldroubi and Eden, IEEE Trans. Signal Processing 41, 1993),
+    truncated where its weights are below 1e-16: a convolution, in linear time.
+    ``casadi.interpolant``'s fit grows about as the square of the knots (0.08 s at
+    20,000, 0.28 s at 40,000). The spline is a CasADi B-spline
+    (``Function.bspline``), called from SX expressions as a function node.
+    """
+    import casadi as ca
+
+    samples = np.asarray(values, dtype=float).ravel()
+    if samples.size < 2 * SPLINE_REACH + 2:
+        raise ValueError(f"uniform_cubic_spline {name!r} needs at least {2 * SPLINE_REACH + 2} samples; "
+                         f"got {samples.size}")
+    kernel = 3.0**0.5 * _SPLINE_POLE ** np.abs(np.arange(-_PREFILTER, _PREFILTER + 1))
+    coefficients = np.convolve(samples, kernel, mode="valid")  # those of the samples 28 .. n - 29
+    # the B-spline of coefficient k is centred on sample 28 + k: its knots run two steps beyond
+    knots = start + step * np.arange(_PREFILTER - 2, samples.size - _PREFILTER + 2)
+    spline = ca.Function.bspline(f"{name}_spline", [knots.tolist()], coefficients.tolist(), [3], 1, {})
+    t = ca.SX.sym("t")
+    value = spline.call([t], False, True)[0]  # a call node: SX cannot evaluate a B-spline inline
+    return ca.Function(name, [t], [value, ca.jacobian(value, t)])

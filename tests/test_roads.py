@@ -412,6 +412,25 @@ def test_iso_displacement_is_the_cosine_sum() -> None:
     assert np.all((road.phases >= 0) & (road.phases < 2 * math.pi))
 
 
+@pytest.mark.parametrize("times", [np.linspace(0.0, 20.0, 20001), np.linspace(-3.0, 7.0, 1001),
+                                   np.arange(0.0, 5.0, 1e-3) + 2.5e-4])
+def test_iso_sum_on_a_uniform_grid_matches_the_sum_in_extended_precision(times) -> None:
+    """A uniform grid is summed in blocks of phasors (``_sum_uniform``), another grid cosine by
+    cosine: both within a few roundings of the sum in extended precision (``numpy.longdouble``),
+    1e-15 m and 1e-13 m/s for the check road (10 Hz, 45 mm); measured 1.4e-15 m and 4.3e-14 m/s
+    on 20,001 samples, the direct sum 7.7e-16 m and 2.4e-14 m/s."""
+    road = ISO8608Road(seed=2026, max_wavenumber=0.5)
+    omega = 2 * np.longdouble(math.pi) * road.temporal_frequencies.astype(np.longdouble)
+    angle = np.outer(times.astype(np.longdouble), omega) + road.phases.astype(np.longdouble)
+    exact_z = np.cos(angle) @ road.amplitudes.astype(np.longdouble)
+    exact_v = -np.sin(angle) @ (road.amplitudes * omega)
+    assert float(np.max(np.abs(road.displacement(times) - exact_z))) < 3e-15
+    assert float(np.max(np.abs(road.rate(times) - exact_v))) < 1e-13
+    nudged = times + 1e-9 * np.sin(np.arange(times.size))  # not uniform: the direct sum
+    angle = np.outer(nudged.astype(np.longdouble), omega) + road.phases.astype(np.longdouble)
+    assert float(np.max(np.abs(road.displacement(nudged) - np.cos(angle) @ road.amplitudes.astype(np.longdouble)))) < 3e-15
+
+
 def test_iso_realised_rms_of_a_long_run() -> None:
     # 1000 s at 100 Hz, 200 waves: the time average of each cos^2 is 1/2 up to
     # terms of order 1 / (2 pi f_low T); seeds 0-9 land within 0.5 %, 2 % allowed.

@@ -35,7 +35,7 @@ import numpy as np
 
 from airspring.errors import ParameterError, SolveError
 from airspring.memo import remembered
-from airspring.numerics import evaluate
+from airspring.numerics import SPLINE_REACH, evaluate, uniform_cubic_spline
 from airspring.physics.model import Model
 
 __all__ = ["Trajectory", "simulate", "simulator_function", "RoadShape", "DEFAULT_TOLERANCES", "remember_road_samples",
@@ -196,21 +196,17 @@ def _road_table(road: Any, grid: np.ndarray) -> ca.Function:
 
     def compute() -> ca.Function:
         spacing = np.diff(grid)
-        margin = 10  # knots beyond each end: CVODES steps past an output time
+        reach = 10 + SPLINE_REACH  # knots beyond each end (CVODES steps past an output time), and the prefilter's
         if grid.size > 3 and spacing[0] <= step and np.ptp(spacing) <= 1e-9 * spacing[0]:
-            h = float(spacing[0])
-            before, after = t0 - h * np.arange(margin, 0, -1), t1 + h * np.arange(1, margin + 1)
+            h = (t1 - t0) / (grid.size - 1)  # the grid's values at its exact multiples (1e-16 m apart)
+            before, after = t0 - h * np.arange(reach, 0, -1), t1 + h * np.arange(1, reach + 1)
             inside = _road_on_grid(road, grid)[0].copy()
             inside[-1] = float(road.displacement(t1))  # a continuous road: the left limit is the value
-            knots = np.concatenate([before, grid, after])
             values = np.concatenate([road.displacement(before), inside, road.displacement(after)])
         else:
-            knots = np.arange(t0 - margin * step, t1 + (margin + 0.5) * step, step)
-            values = road.displacement(knots)
-        spline = ca.interpolant("road_table_z", "bspline", [knots], np.asarray(values, dtype=float))
-        tau = ca.SX.sym("t")
-        z = spline(tau)
-        return ca.Function("road_table", [tau], [z, ca.jacobian(z, tau)])
+            h = step
+            values = road.displacement(t0 + h * np.arange(-reach, int(np.ceil((t1 - t0) / h)) + reach + 1))
+        return uniform_cubic_spline("road_table", t0 - reach * h, h, values)
 
     return _cached(("table", road, grid.size, hash(grid.tobytes())), compute)
 
