@@ -248,9 +248,12 @@ def check_options(problem: Problem, options: RunOptions, *, scheduler_timeout: f
         check_scheduler(options.scheduler, timeout=scheduler_timeout)
 
 
-def _warm_up() -> None:
-    """Import the figure code in the helper process while the main one solves."""
-    import airspring.output.plots  # noqa: F401
+def _warm_up(problem: Problem) -> None:
+    """Import the figure code in the helper process while the main one solves, and make the
+    figures' canvases (:func:`airspring.output.files.prepare_figures`)."""
+    from airspring.output.files import prepare_figures
+
+    prepare_figures(problem)
 
 
 def run(
@@ -267,10 +270,11 @@ def run(
     A single start uses both cores: a helper process solves the first seconds of
     every road (the continuation's first-horizon stage) while this one builds the
     full horizon's NLP; while Ipopt solves that (one core), the helper simulates
-    the passive car for the integrator check and loads the figure code (with
-    ``write``, it also builds the simulators of the air car's exact runs). Then, with ``write``, the helper makes the exact runs and draws
-    the figures from them while this process makes the check's other runs and
-    writes the CSVs; without it, the check's runs are shared between the two.
+    the passive car for the integrator check (with ``write``, it also makes the
+    figures' canvases and builds the simulators of the air car's exact runs).
+    Then, with ``write``, the helper makes the exact runs and draws the figures
+    from them while this process makes the check's other runs and writes the
+    CSVs; without it, the check's runs are shared between the two.
 
     Parameters
     ----------
@@ -344,12 +348,11 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
 
         first = helper.submit(solve_first_horizon, problem)
     references = helper.submit(reference_simulations, problem) if helper is not None else None
-    if helper is not None:
-        helper.submit(_warm_up)
-        if folder is not None:  # the exact runs' simulators, built there while Ipopt solves
-            from airspring.analysis.validation import exact_tasks, prepare_air_simulations
+    if helper is not None and folder is not None:  # the figures' canvases and the exact runs' simulators,
+        from airspring.analysis.validation import exact_tasks, prepare_air_simulations  # made there while Ipopt solves
 
-            helper.submit(prepare_air_simulations, problem, float(problem.eps_schedule[-1]), exact_tasks(problem))
+        helper.submit(_warm_up, problem)
+        helper.submit(prepare_air_simulations, problem, float(problem.eps_schedule[-1]), exact_tasks(problem))
     report = RunReport(result=None)
     if options.multistart:
         from airspring.fit.multistart import multistart

@@ -66,3 +66,61 @@ def test_csv_table_is_the_row_by_row_text():
     assert table_text(holed, 50) == cell_by_cell(holed)
     assert table_text([columns[0], None], 50) == cell_by_cell([columns[0], None])
     assert ",," in table_text(holed, 50) and "nan" not in table_text(holed, 50)
+
+
+def _check(name, seed, fitted=True, size=20001):
+    """A road's check with made-up but road-like data: a response lagging the target."""
+    from airspring.analysis.simulation import Trajectory
+    from airspring.analysis.validation import RoadValidation
+
+    rng = np.random.default_rng(seed)
+    time = np.linspace(0.0, 20.0, size)
+    road = 0.1 * np.sign(np.sin(2 * np.pi * time + seed))
+    target = 0.08 * np.sin(2 * np.pi * time + seed) + 0.002 * rng.standard_normal(size)
+    body = 0.075 * np.sin(2 * np.pi * time + seed - 0.1 * (seed + 1))
+    air = Trajectory(time, {"body_displacement": body}, {}, road, np.zeros(size), "air")
+    error = target - body
+    rms = float(np.sqrt(np.mean(error**2)))
+    return RoadValidation(name=name, rms_error=rms, nrmse=rms / float(np.sqrt(np.mean(target**2))),
+                          max_error=float(np.max(np.abs(error))), max_collocation_gap=None, passive_collocation_gap=None,
+                          smoothing_effect=None, fitted=fitted, time=time, target=target, air=air)
+
+
+def _png(figure):
+    import io
+
+    buffer = io.BytesIO()
+    figure.savefig(buffer, dpi=60, format="png")
+    return buffer.getvalue()
+
+
+def _limits(lines):
+    from matplotlib.figure import Figure
+
+    axes = Figure().subplots()
+    for line in lines:
+        axes.plot(*line.get_data())
+    return axes.get_xlim(), axes.get_ylim()
+
+
+def test_a_redrawn_canvas_saves_the_bytes_of_a_new_figure():
+    """RoadCanvas and OverviewCanvas (the file writer's, made once per process) give, road after
+    road and converged or not, the same PNG bytes as a new road_figure / overview_figure:
+    nothing of the road drawn before (limits, titles, the NOT CONVERGED mark) is left over."""
+    from airspring.output.plots import OverviewCanvas, RoadCanvas, overview_figure, road_figure
+
+    checks = [_check("sine", 0), _check("square", 1), _check("sawtooth", 2, size=4001), _check("random", 3, False)]
+    road = RoadCanvas()
+    for check, converged in zip(checks + checks[:1], [True, False, True, True, True]):
+        assert _png(road.draw(check, converged=converged)) == _png(road_figure(check, converged=converged))
+        top, bottom = road.figure.axes
+        # the limits are matplotlib's own for the data drawn, as on axes that plot it at once
+        assert top.get_ylim() == _limits(top.get_lines())[1]
+        assert bottom.get_ylim() == _limits(bottom.get_lines())[1]
+        assert top.get_xlim() == _limits(top.get_lines() + bottom.get_lines())[0] == (-1.0, 21.0)
+        assert top.get_lines()[1].get_data()[1].max() == pytest.approx(check.target.max() * 1e3, rel=1e-15)
+    overview = OverviewCanvas(3)
+    for roads, converged in [(checks[:3], False), (checks[1:], True), (checks[:3], True)]:
+        assert _png(overview.draw(roads, converged=converged)) == _png(overview_figure(roads, converged=converged))
+    with pytest.raises(ValueError, match="this overview has 3 columns; got 4 roads"):
+        overview.draw(checks)

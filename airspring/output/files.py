@@ -27,7 +27,7 @@ from airspring.errors import AirspringError
 from airspring.fit.identification import IdentificationResult
 from airspring.storage import dumps_strict, write_atomic
 
-__all__ = ["write_result", "write_road_csv", "write_figures", "write_outputs", "kept_exact_runs",
+__all__ = ["write_result", "write_road_csv", "write_figures", "prepare_figures", "write_outputs", "kept_exact_runs",
            "figures_of_kept_runs", "output_names", "output_path", "table_text", "CSV_COLUMNS", "RESULT_NAME",
            "OVERVIEW_NAME"]
 
@@ -116,18 +116,38 @@ def table_text(columns: Sequence[np.ndarray | None], size: int) -> str:
     return buffer.getvalue()
 
 
+#: The canvases :func:`write_figures` draws on in this process, by kind ("road", or the number of
+#: the overview's columns): made once, redrawn for every road and run (plots.RoadCanvas).
+_CANVASES: dict[Any, Any] = {}
+
+
+def _canvas(key: Any) -> Any:
+    from airspring.output.plots import OverviewCanvas, RoadCanvas
+
+    if key not in _CANVASES:
+        _CANVASES[key] = RoadCanvas() if key == "road" else OverviewCanvas(key)
+    return _CANVASES[key]
+
+
+def prepare_figures(problem: Any) -> None:
+    """Make the canvases :func:`write_figures` will draw the problem's figures on (0.05 s): the
+    pipeline's helper does it while Ipopt solves."""
+    _canvas("road")
+    _canvas(len(problem.roads) + len(problem.checks))
+
+
 def write_figures(folder: Path, checks: Sequence[RoadValidation], converged: bool) -> None:
     """One figure per road the integrator checked, and the overview of those (PNG, written atomically)."""
-    from airspring.output.plots import overview_figure, road_figure, save_figure
+    from airspring.output.plots import save_figure
 
     drawn = [check for check in checks if check.failure is None]
     for check in checks:
         if check.failure is not None:
             output_path(folder, f"{check.name}.png").unlink(missing_ok=True)
     for check in drawn:
-        save_figure(road_figure(check, converged=converged), output_path(folder, f"{check.name}.png"))
+        save_figure(_canvas("road").draw(check, converged=converged), output_path(folder, f"{check.name}.png"))
     if drawn:
-        save_figure(overview_figure(drawn, converged=converged), output_path(folder, OVERVIEW_NAME))
+        save_figure(_canvas(len(drawn)).draw(drawn, converged=converged), output_path(folder, OVERVIEW_NAME))
     else:
         output_path(folder, OVERVIEW_NAME).unlink(missing_ok=True)
 

@@ -9,13 +9,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
 
 from airspring.analysis.validation import RoadValidation
 
-__all__ = ["road_figure", "overview_figure", "save_figure", "envelope"]
+__all__ = ["road_figure", "overview_figure", "save_figure", "envelope", "RoadCanvas", "OverviewCanvas"]
 
 
 #: Largest number of points drawn per line: about two per pixel column of a figure.
@@ -46,50 +47,90 @@ def envelope(time: np.ndarray, values: np.ndarray, max_points: int = MAX_POINTS)
     return time[index], values[index]
 
 
-def _draw(axes_top, axes_bottom, check: RoadValidation) -> None:
-    air = check.air
-    axes_top.plot(*envelope(air.time, air.road_displacement * 1e3), color="0.6", linewidth=0.8, label="road")
-    axes_top.plot(*envelope(check.time, check.target * 1e3), color="black", linewidth=1.2, label="passive")
-    axes_top.plot(*envelope(air.time, air["body_displacement"] * 1e3), color="tab:red", linewidth=1.0, linestyle="--",
-                  label="air spring")
-    axes_top.set_ylabel("displacement (mm)")
-    # Above the axes, off the data: on the square road the last peaks reach every corner.
-    axes_top.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=3, fontsize=8, frameon=False, borderaxespad=0.2)
-    axes_top.grid(alpha=0.3)
-    error = check.target - np.interp(check.time, air.time, air["body_displacement"])
-    axes_bottom.plot(*envelope(check.time, error * 1e3), color="tab:blue", linewidth=0.8)
-    axes_bottom.set_ylabel("error (mm)")
-    axes_bottom.set_xlabel("time (s)")
-    axes_bottom.grid(alpha=0.3)
+class _RoadAxes:
+    """The two axes of one road (body displacements above, their difference below) with their
+    lines, legend and labels made empty once; :meth:`show` puts a road's data in and rescales."""
+
+    def __init__(self, top: Any, bottom: Any) -> None:
+        self.top, self.bottom = top, bottom
+        self.road = top.plot([], [], color="0.6", linewidth=0.8, label="road")[0]
+        self.passive = top.plot([], [], color="black", linewidth=1.2, label="passive")[0]
+        self.air = top.plot([], [], color="tab:red", linewidth=1.0, linestyle="--", label="air spring")[0]
+        top.set_ylabel("displacement (mm)")
+        # Above the axes, off the data: on the square road the last peaks reach every corner.
+        top.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=3, fontsize=8, frameon=False, borderaxespad=0.2)
+        top.grid(alpha=0.3)
+        self.error = bottom.plot([], [], color="tab:blue", linewidth=0.8)[0]
+        bottom.set_ylabel("error (mm)")
+        bottom.set_xlabel("time (s)")
+        bottom.grid(alpha=0.3)
+
+    def show(self, check: RoadValidation) -> None:
+        air = check.air
+        self.road.set_data(*envelope(air.time, air.road_displacement * 1e3))
+        self.passive.set_data(*envelope(check.time, check.target * 1e3))
+        self.air.set_data(*envelope(air.time, air["body_displacement"] * 1e3))
+        error = check.target - np.interp(check.time, air.time, air["body_displacement"])
+        self.error.set_data(*envelope(check.time, error * 1e3))
+        for axes in (self.top, self.bottom):
+            axes.relim()
+            axes.autoscale_view()
+
+
+class RoadCanvas:
+    """One road's figure, redrawn road after road: :meth:`draw` gives :func:`road_figure`'s
+    picture. The figure, its axes, ticks and legend are made once; a writer that saves road
+    after road (:func:`airspring.output.files.write_figures`) saves 0.1 s of 0.4 s for four
+    roads, and the files are byte for byte those of new figures (tests/test_plots.py). Every
+    draw is on the same figure, so a notebook that shows several wants :func:`road_figure`."""
+
+    def __init__(self) -> None:
+        self.figure = Figure(figsize=(9, 5.5))
+        # Fixed margins rather than tight_layout, which cost a third of the drawing time.
+        self.figure.subplots_adjust(left=0.09, right=0.98, top=0.88, bottom=0.09, hspace=0.08)
+        top, bottom = self.figure.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+        self.axes = _RoadAxes(top, bottom)
+
+    def draw(self, check: RoadValidation, *, converged: bool = True) -> Figure:
+        self.axes.show(check)
+        state = "" if converged else "  [NOT CONVERGED]"
+        kind = "fitted" if check.fitted else "check road, not fitted"
+        self.figure.suptitle(f"{check.name} road ({kind}): NRMSE {check.nrmse:.3f}, RMS error "
+                             f"{check.rms_error * 1e3:.2f} mm{state}", x=0.09, ha="left", fontsize=10)
+        return self.figure
+
+
+class OverviewCanvas:
+    """The overview of ``columns`` roads side by side, redrawn like :class:`RoadCanvas`."""
+
+    def __init__(self, columns: int) -> None:
+        self.columns = columns
+        self.figure = Figure(figsize=(4.5 * columns, 5.5))
+        self.figure.subplots_adjust(left=0.2 / columns, right=1 - 0.04 / columns, top=0.86, bottom=0.09, hspace=0.08,
+                                    wspace=0.35)
+        grid = self.figure.subplots(2, columns, sharex=True, squeeze=False, gridspec_kw={"height_ratios": [2, 1]})
+        self.axes = [_RoadAxes(grid[0, column], grid[1, column]) for column in range(columns)]
+        self.warning = self.figure.suptitle("NOT CONVERGED", color="red", visible=False)
+
+    def draw(self, checks: Sequence[RoadValidation], *, converged: bool = True) -> Figure:
+        if len(checks) != self.columns:
+            raise ValueError(f"this overview has {self.columns} columns; got {len(checks)} roads")
+        for axes, check in zip(self.axes, checks):
+            axes.show(check)
+            # at a fixed height: placing it automatically measures every axis' bounding box (0.15 s)
+            axes.top.set_title(f"{check.name}: NRMSE {check.nrmse:.3f}", loc="left", fontsize=10, y=1.0, pad=16.0)
+        self.warning.set_visible(not converged)
+        return self.figure
 
 
 def road_figure(check: RoadValidation, *, converged: bool = True) -> Figure:
-    """One road: both body displacements above, their difference below."""
-    figure = Figure(figsize=(9, 5.5))
-    # Fixed margins rather than tight_layout, which cost a third of the drawing time.
-    figure.subplots_adjust(left=0.09, right=0.98, top=0.88, bottom=0.09, hspace=0.08)
-    top, bottom = figure.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
-    _draw(top, bottom, check)
-    state = "" if converged else "  [NOT CONVERGED]"
-    kind = "fitted" if check.fitted else "check road, not fitted"
-    figure.suptitle(f"{check.name} road ({kind}): NRMSE {check.nrmse:.3f}, RMS error {check.rms_error * 1e3:.2f} mm{state}",
-                    x=0.09, ha="left", fontsize=10)
-    return figure
+    """One road: both body displacements above, their difference below (a new figure)."""
+    return RoadCanvas().draw(check, converged=converged)
 
 
 def overview_figure(checks: Sequence[RoadValidation], *, converged: bool = True) -> Figure:
-    """All roads side by side (like the article's Figure 6)."""
-    figure = Figure(figsize=(4.5 * len(checks), 5.5))
-    figure.subplots_adjust(left=0.2 / len(checks), right=1 - 0.04 / len(checks), top=0.86, bottom=0.09, hspace=0.08,
-                           wspace=0.35)
-    axes = figure.subplots(2, len(checks), sharex=True, squeeze=False, gridspec_kw={"height_ratios": [2, 1]})
-    for column, check in enumerate(checks):
-        _draw(axes[0, column], axes[1, column], check)
-        # at a fixed height: placing it automatically measures every axis' bounding box (0.15 s)
-        axes[0, column].set_title(f"{check.name}: NRMSE {check.nrmse:.3f}", loc="left", fontsize=10, y=1.0, pad=16.0)
-    if not converged:
-        figure.suptitle("NOT CONVERGED", color="red")
-    return figure
+    """All roads side by side (like the article's Figure 6; a new figure)."""
+    return OverviewCanvas(len(checks)).draw(checks, converged=converged)
 
 
 def save_figure(figure: Figure, path: Path) -> None:
