@@ -349,10 +349,10 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
         first = helper.submit(solve_first_horizon, problem)
     references = helper.submit(reference_simulations, problem) if helper is not None else None
     if helper is not None and folder is not None:  # the figures' canvases and the exact runs' simulators,
-        from airspring.analysis.validation import exact_tasks, prepare_air_simulations  # made there while Ipopt solves
+        from airspring.analysis.validation import helper_tasks, prepare_air_simulations  # made there while Ipopt solves
 
         helper.submit(_warm_up, problem)
-        helper.submit(prepare_air_simulations, problem, float(problem.eps_schedule[-1]), exact_tasks(problem))
+        helper.submit(prepare_air_simulations, problem, float(problem.eps_schedule[-1]), helper_tasks(problem))
     report = RunReport(result=None)
     if options.multistart:
         from airspring.fit.multistart import multistart
@@ -382,14 +382,15 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
     clock = time.perf_counter()
     drawn = elsewhere = None
     if helper is not None and folder is not None:
-        # the helper makes the exact runs and then draws the figures from them, while this process
-        # makes the smooth runs and the other air-spring model's (about as long: docs/performance.md)
-        from airspring.analysis.validation import exact_tasks
+        # the helper makes the exact runs (and the other air-spring model's on the check roads) and
+        # then draws the figures from them, while this process makes the smooth runs and the other
+        # model's on the fitted roads (about as long: validation.helper_tasks, docs/performance.md)
+        from airspring.analysis.validation import helper_tasks
         from airspring.output.files import figures_of_kept_runs, kept_exact_runs
 
         exact = helper.submit(kept_exact_runs, result)
         drawn = helper.submit(figures_of_kept_runs, Path(folder), result)
-        elsewhere = (exact_tasks(problem), exact)
+        elsewhere = (helper_tasks(problem), exact)
     known = None
     if references is not None:
         try:

@@ -47,6 +47,7 @@ __all__ = [
     "air_runs",
     "check_tasks",
     "exact_tasks",
+    "helper_tasks",
     "prepare_air_simulations",
     "air_tolerances",
     "AIR_INTEGRATOR_OPTIONS",
@@ -189,6 +190,16 @@ def check_tasks(problem: Any) -> list[Task]:
 def exact_tasks(problem: Any) -> list[Task]:
     """The exact runs of the identified air car among :func:`check_tasks`, one per road."""
     return [task for task in check_tasks(problem) if task[1:] == ("exact", None)]
+
+
+def helper_tasks(problem: Any) -> list[Task]:
+    """The runs of :func:`check_tasks` the pipeline's helper makes after the solve: the exact
+    runs (it draws the figures from them), then the other air-spring model's on the check roads,
+    whose simulators it builds while Ipopt solves. On the article's case that is the polytropic
+    car on the random road: the two processes' shares are then within 0.03 s of each other
+    (0.93 s and 0.95 s after the solve), where without it the main process had 0.1 s more."""
+    other = next(m for m in AIR_MODELS if m != problem.air_spring_model)
+    return exact_tasks(problem) + [(road.name, "exact", other) for road in problem.checks]
 
 
 def air_runs(result: IdentificationResult, tasks: Sequence[Task]) -> dict[Task, Trajectory | IntegratorFailure]:

@@ -162,14 +162,14 @@ def _result_key(result: IdentificationResult) -> tuple:
 
 
 def kept_exact_runs(result: IdentificationResult) -> dict[tuple, Any]:
-    """For a helper process: the integrator's exact runs of the identified car
-    (:func:`airspring.analysis.validation.air_runs`, keyed by task), kept here for
-    :func:`figures_of_kept_runs`, which the same process draws next."""
-    from airspring.analysis.validation import air_runs, exact_tasks
+    """For a helper process: the integrator's runs of :func:`airspring.analysis.validation.helper_tasks`
+    (:func:`~airspring.analysis.validation.air_runs`, keyed by task); the exact runs of the
+    identified car are kept here for :func:`figures_of_kept_runs`, which the same process draws next."""
+    from airspring.analysis.validation import air_runs, helper_tasks
 
-    runs = air_runs(result, exact_tasks(result.problem))
+    runs = air_runs(result, helper_tasks(result.problem))
     _KEPT.clear()
-    _KEPT[_result_key(result)] = {task[0]: run for task, run in runs.items()}
+    _KEPT[_result_key(result)] = {task[0]: run for task, run in runs.items() if task[1:] == ("exact", None)}
     return runs
 
 
