@@ -210,7 +210,6 @@ def _main(arguments: argparse.Namespace, guard: Guard) -> int:
     folder = output_folder(requested if requested is not None else _default_folder(), guard)
 
     from airspring.analysis.bound_costs import bound_costs_text
-    from airspring.output.progress import ProgressBar
     from airspring.output.text import equivalent_text, identifiability_text, multistart_text, summary_text
     from airspring.pipeline import run
 
@@ -220,8 +219,12 @@ def _main(arguments: argparse.Namespace, guard: Guard) -> int:
     if not options.multistart:
         say(f"{'stage':>10s} {'iter':>4s}  objective / inf_pr (Ipopt, one line per iteration)")
     guard.stage = "solving"
-    report = run(problem, options, folder=folder, printer=say,
-                 progress=None if quiet else ProgressBar(guard.stderr), write=True)
+    progress = None
+    if options.multistart and not quiet:  # tqdm is imported only for a multistart's bar (0.04 s)
+        from airspring.output.progress import ProgressBar
+
+        progress = ProgressBar(guard.stderr)
+    report = run(problem, options, folder=folder, printer=say, progress=progress, write=True)
     guard.stage = "reporting"
     if report.multistart is not None:
         print(multistart_text(report.multistart))

@@ -326,6 +326,7 @@ def kicks_at(model: Model, jumps: np.ndarray, parameters: Any) -> Any:
     return model.jump_function.map(n - 1)(zeros, ca.DM(jumps[:, 1:]), p)
 
 
+@functools.lru_cache(maxsize=16)
 def _interval_solver(model: Model, scheme: CollocationScheme, tolerance: float) -> tuple[ca.Function, ca.Function, ca.Function]:
     """Newton's method on the (unscaled) collocation equations of one interval.
 
@@ -378,8 +379,12 @@ def march_function(model: Model, scheme: CollocationScheme, n_intervals: int, to
     return one.mapaccum(f"{model.name}_march", n_intervals)
 
 
-def _accepted(residual: float, solution: np.ndarray) -> bool:
-    return bool(np.isfinite(residual) and residual <= 1e-6 * max(1.0, float(np.max(np.abs(solution)))))
+def _accepted(residual: Any, solution: np.ndarray) -> Any:
+    """Whether an interval's Newton solve is accepted: a finite residual of at most 1e-6 of its
+    largest value (at least 1e-6). Of one interval (``solution`` a vector), or of the columns of
+    ``solution`` (one residual each) at once."""
+    largest = np.max(np.abs(solution), axis=0)
+    return np.isfinite(residual) & (residual <= 1e-6 * np.maximum(1.0, largest))
 
 
 def _homotopy(solver: ca.Function, arguments: np.ndarray, n_x: int, degree: int) -> np.ndarray:
@@ -428,7 +433,7 @@ def march(
             state, mesh.length[None, k:], u[:, k:], mesh.jump_before[None, k:], np.tile(p[:, None], rest),
             np.full((1, rest), width)))
         left = left.ravel()
-        failed = [j for j in range(rest) if not _accepted(left[j], xc[:, j])]
+        failed = np.flatnonzero(~_accepted(left, xc)).tolist()
         good = failed[0] if failed else rest
         states[:, k : k + good, 0] = x0[:, :good]
         states[:, k : k + good, 1:] = xc[:, :good].reshape(n_x, degree, good, order="F").transpose(0, 2, 1)
