@@ -81,18 +81,37 @@ def test_a_failed_first_stage_leaves_the_full_solve_as_without_it(article, monke
 
 
 @pytest.mark.slow
-def test_the_first_stage_solved_in_another_process_gives_the_same_result(article):
+def test_the_first_stage_solved_in_another_process_gives_the_same_result(article, monkeypatch):
     import concurrent.futures
     import multiprocessing
+
+    import numpy as np
+
+    from airspring.fit.transcription import Transcription, start_marches
 
     problem = article.with_options(horizon=4.0, continuation={"first_horizon": 1.0})
     identification.clear_cache()
     here = identify(problem)
     identification.clear_cache()
-    lines = []
+    lines, given = [], []
+    start = Transcription.start
+
+    def spied(self, design, **options):
+        given.append(options.get("marches") is not None)
+        return start(self, design, **options)
+
+    monkeypatch.setattr(Transcription, "start", spied)
     with concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as pool:
         future = pool.submit(identification.solve_first_horizon, problem)
         there = identify(problem, first_horizon=future, printer=lines.append)
+    # the full horizon here started from the march made there, which is the march made here
+    assert given == [True]
+    final = continuation(problem)[1]
+    marches = start_marches(problem, final.intervals_per_second, identification.models(problem)[1],
+                            future.result().design, final.widths[0])
+    assert len(future.result().next_start) == len(marches) == len(problem.roads)
+    for made_there, made_here in zip(future.result().next_start, marches):
+        assert all(np.array_equal(np.array(a), np.array(b)) for a, b in zip(made_there, made_here))
     assert here.success and there.success, (here.message, there.message)
     # the same solves in the same order: every number equal, not only close
     assert there.design == here.design and there.objective == here.objective
@@ -129,3 +148,19 @@ def test_a_first_stage_of_another_problem_is_refused(article):
         identify(problem, first_horizon=made)
     # a plan without a first-horizon stage has nothing to solve elsewhere
     assert identification.solve_first_horizon(problem.with_options(continuation={"first_horizon": 0.0})) is None
+
+
+def test_marches_of_another_mesh_are_refused(article):
+    """Transcription.start takes marches made elsewhere only if they are of its roads and mesh."""
+    from airspring.errors import ProblemError
+    from airspring.fit.transcription import Transcription, start_marches
+
+    problem = article.with_options(horizon=1.0, continuation={"first_horizon": 0.0})
+    passive, air = identification.models(problem)
+    transcription = Transcription(problem, intervals_per_second=40.0, passive_model=passive, air_model=air)
+    design = dict(problem.design.initial)
+    own = start_marches(problem, 40.0, air, design, 1e-3)
+    assert transcription.start(design, eps=1e-3, marches=own)["x0"].tolist() == transcription.start(design, eps=1e-3)["x0"].tolist()
+    for wrong in (start_marches(problem, 20.0, air, design, 1e-3), own[:2]):
+        with pytest.raises(ProblemError, match="not of this transcription's roads and mesh"):
+            transcription.start(design, eps=1e-3, marches=wrong)

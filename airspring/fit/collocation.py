@@ -30,6 +30,7 @@ import numpy as np
 from numpy.polynomial import polynomial as P
 
 from airspring.errors import ParameterError, SolveError
+from airspring.numerics import evaluate
 from airspring.physics.model import Model
 
 __all__ = [
@@ -85,7 +86,18 @@ def _lagrange_values(points: np.ndarray, tau: np.ndarray) -> np.ndarray:
 
 
 def collocation_scheme(degree: int = 3, scheme: str = "radau") -> CollocationScheme:
-    """Build the Radau IIA or Gauss-Legendre scheme of a given degree."""
+    """The Radau IIA or Gauss-Legendre scheme of a given degree: one object per scheme and degree
+    in a process (its arrays read-only), so that what is kept per scheme (:func:`march_function`,
+    the interval solver) is found again by every mesh."""
+    if scheme not in SCHEMES:
+        raise ParameterError(f"collocation scheme must be one of {', '.join(SCHEMES)}; got {scheme!r}")
+    if isinstance(degree, bool) or not (isinstance(degree, int) and 1 <= degree <= 9):
+        raise ParameterError(f"collocation degree must be an integer within [1, 9]; got {degree!r}")
+    return _scheme(degree, scheme)
+
+
+@functools.cache
+def _scheme(degree: int, scheme: str) -> CollocationScheme:
     if scheme not in SCHEMES:
         raise ParameterError(f"collocation scheme must be one of {', '.join(SCHEMES)}; got {scheme!r}")
     if isinstance(degree, bool) or not (isinstance(degree, int) and 1 <= degree <= 9):
@@ -107,6 +119,8 @@ def collocation_scheme(degree: int = 3, scheme: str = "radau") -> CollocationSch
     nodes, weights = (nodes + 1) / 2, weights / 2
     values = _lagrange_values(tau, nodes)
     gram = (values * weights) @ values.T
+    for array in (tau, derivative, end, gram, *basis):
+        array.setflags(write=False)
     return CollocationScheme(scheme, degree, tau, derivative, end, gram, tuple(basis))
 
 
@@ -429,9 +443,9 @@ def march(
     solver = norm = end = None
     while k < mesh.n_intervals:
         rest = mesh.n_intervals - k
-        _, x0, xc, left = (np.array(v) for v in march_function(model, scheme, rest, tolerance)(
+        _, x0, xc, left = evaluate(march_function(model, scheme, rest, tolerance), [
             state, mesh.length[None, k:], u[:, k:], mesh.jump_before[None, k:], np.tile(p[:, None], rest),
-            np.full((1, rest), width)))
+            np.full((1, rest), width)])
         left = left.ravel()
         failed = np.flatnonzero(~_accepted(left, xc)).tolist()
         good = failed[0] if failed else rest

@@ -31,7 +31,7 @@ import numpy as np
 
 from airspring.errors import ParameterError
 from airspring.fit.collocation import CollocationTrajectory, Mesh
-from airspring.fit.transcription import Transcription
+from airspring.fit.transcription import Transcription, start_marches
 from airspring.numerics import at_bounds, sample_grid
 from airspring.physics.gensys import build_air_quarter_car, coefficients, static_load_residual
 from airspring.physics.model import Model
@@ -369,8 +369,10 @@ class _Level:
 def _solve_level(
     problem: Problem, stage: Stage, design: dict[str, float], cars: tuple[Model, Model],
     printer: Callable[[str], None] | None, label: str, clock: dict[str, float], near: bool = False,
+    marches: Any = None,
 ) -> _Level:
-    """Build the level's NLP at ``design`` and solve it at every width in turn, warm-started.
+    """Build the level's NLP at ``design`` and solve it at every width in turn, warm-started
+    (``marches``: the air car's start made elsewhere, :meth:`Transcription.start`).
 
     With the Gauss-Newton Hessian a solve that does not converge within
     ``solver.gauss_newton_max_iter`` is done again from the same point with the
@@ -381,7 +383,7 @@ def _solve_level(
     tick = time.perf_counter()
     problem = stage_problem(problem, stage)
     transcription, progress, solvers = _LEVELS.take(problem, stage, cars, printer, near=near)
-    start = transcription.start(design, eps=stage.widths[0])
+    start = transcription.start(design, eps=stage.widths[0], marches=marches)
     start["initial_infeasibility"] = transcription.infeasibility(start["x0"], start["p"])
     clock["build"] += time.perf_counter() - tick
     bounds = {"lbx": start["lbx"], "ubx": start["ubx"], "lbg": transcription.lbg, "ubg": transcription.ubg}
@@ -529,6 +531,9 @@ class FirstHorizon:
     design: dict[str, float]
     converged: bool
     problem_key: str
+    #: The air car's marches that start the next stage at ``design`` (:func:`start_marches`),
+    #: made where the stage was solved; None when it did not converge or was solved here.
+    next_start: tuple | None = None
 
 
 def _problem_key(problem: Problem, guess: Mapping[str, float]) -> str:
@@ -566,8 +571,15 @@ def solve_first_horizon(problem: Problem, *, initial_design: Mapping[str, float]
     plan = continuation(problem)
     if plan[0].required:
         return None
-    level = _solve_level(problem, plan[0], guess, models(problem), None, prefix, {"build": 0.0, "solve": 0.0})
-    return _first_horizon_of(level, _problem_key(problem, guess))
+    cars = models(problem)
+    level = _solve_level(problem, plan[0], guess, cars, None, prefix, {"build": 0.0, "solve": 0.0})
+    outcome = _first_horizon_of(level, _problem_key(problem, guess))
+    if outcome.converged and len(plan) > 1:  # the next stage's march too: the process that waits for this
+        following = plan[1]                   # one then only has to build that stage's NLP (0.1 s less there)
+        marches = start_marches(stage_problem(problem, following), following.intervals_per_second, cars[1],
+                                outcome.design, following.widths[0])
+        outcome = replace(outcome, next_start=marches)
+    return outcome
 
 
 def _first_elsewhere(first: Any, key: str, problem: Problem, following: Stage, cars: tuple[Model, Model],
@@ -638,7 +650,7 @@ def _identify_once(
     plan = continuation(problem)
     clock["build"] += time.perf_counter() - tick
     design, stages, records, infeasibility, level = guess, [], [], [], None
-    solved, redone, first_note, near = 0, [], "", False
+    solved, redone, first_note, near, marches = 0, [], "", False, None
     for index, stage in enumerate(plan):
         if not stage.required:  # a first-horizon stage: its design starts the next one if it converged
             outcome, key = None, _problem_key(problem, guess)
@@ -655,10 +667,10 @@ def _identify_once(
                           f"{outcome.stages[-1]['status']} in {sum(s['iterations'] for s in outcome.stages)} "
                           f"iterations, {used}")
             if outcome.converged:
-                design, near = dict(outcome.design), True
+                design, near, marches = dict(outcome.design), True, outcome.next_start
             continue
-        level = _solve_level(problem, stage, design, cars, printer, prefix, clock, near=near)
-        near = False
+        level = _solve_level(problem, stage, design, cars, printer, prefix, clock, near=near, marches=marches)
+        near, marches = False, None
         stages += level.stages
         records += level.records
         infeasibility.append(level.start["initial_infeasibility"])

@@ -47,7 +47,8 @@ from airspring.physics.model import Model
 from airspring.problem.problem import Problem, RoadCase
 from airspring.registry import DESIGN_PARAMETERS, RESPONSE_COEFFICIENTS, VEHICLE_PARAMETERS
 
-__all__ = ["Transcription", "problem_mesh", "road_mean_square", "RoadData", "term_combinations"]
+__all__ = ["Transcription", "problem_mesh", "road_mean_square", "RoadData", "term_combinations", "start_marches",
+           "carried_parameters"]
 
 
 def term_combinations(problem: Problem) -> dict[str, dict[str, float]]:
@@ -163,6 +164,43 @@ def _prepare_road(case: RoadCase, problem: Problem, intervals_per_second: float,
     weights = trapezoid_weights(times)
     mean_square = float(np.sum(weights * values**2))
     return RoadData(case, mesh, inputs, None, None, (_sample_matrix(mesh, times), values, weights), mean_square)
+
+
+def carried_parameters(problem: Problem, design: Mapping[str, Any]) -> Any:
+    """The air car's carried parameters at a design (numbers or symbols), as a column:
+    ``(C_z1, C_z2, M, b_z)`` for GENSYS, the design itself for the polytropic car."""
+    if problem.air_spring_model == "polytropic":
+        return ca.vertcat(*[design[name] for name in DESIGN_PARAMETERS])
+    values = coefficient_expressions(design, problem.constants)
+    return ca.vertcat(*[values[c] for c in RESPONSE_COEFFICIENTS])
+
+
+def _march_numbers(model: Model, mesh: Mesh, inputs: np.ndarray, start_height: float, p: Any,
+                   eps: float) -> tuple[ca.DM, ca.DM, float]:
+    """The march of one road with numbers: ``x0`` (n_x, N), ``xc`` (n_x d, N) and the largest residual."""
+    n, degree = mesh.n_intervals, mesh.scheme.degree
+    initial = np.array(model.initial_state(start_height)).ravel()
+    trajectory = march(model, mesh, inputs, np.array(p, dtype=float).ravel(), initial, eps=eps)
+    states = trajectory.states  # (n_x, N, d + 1)
+    x0 = ca.DM(states[:, :, 0])
+    xc = ca.DM(states[:, :, 1:].transpose(0, 2, 1).reshape(model.n_states * degree, n, order="F"))
+    return x0, xc, trajectory.diagnostics["max_residual"]
+
+
+def start_marches(problem: Problem, intervals_per_second: float, air_model: Model, design: Mapping[str, float],
+                  eps: float) -> tuple[tuple[ca.DM, ca.DM, float], ...]:
+    """The air car's march on every road of the problem's mesh at ``intervals_per_second``, at a
+    design: what :meth:`Transcription.start` marches, made without the transcription (0.1 s on
+    the article's 20 s), so that another process can make it and hand it over
+    (:func:`airspring.fit.identification.solve_first_horizon`)."""
+    vehicle = ca.DM([problem.vehicle_parameters[n] for n in VEHICLE_PARAMETERS])
+    p = ca.vertcat(carried_parameters(problem, design), vehicle)
+    marches = []
+    for case in problem.roads:
+        mesh = problem_mesh(problem, case.road, intervals_per_second)
+        marches.append(_march_numbers(air_model, mesh, road_inputs(case.road, mesh), float(case.road.displacement(0.0)),
+                                      p, eps))
+    return tuple(marches)
 
 
 def road_mean_square(z_points: Any, data: RoadData, horizon: float, target: Any) -> Any:
@@ -434,12 +472,8 @@ class Transcription:
         return DESIGN_PARAMETERS if self.problem.air_spring_model == "polytropic" else RESPONSE_COEFFICIENTS
 
     def response(self, design: Mapping[str, Any]) -> Any:
-        """The carried parameters of a design (numbers or symbols), as a column:
-        ``(C_z1, C_z2, M, b_z)`` for GENSYS, the design itself for the polytropic car."""
-        if self.problem.air_spring_model == "polytropic":
-            return ca.vertcat(*[design[name] for name in DESIGN_PARAMETERS])
-        values = coefficient_expressions(design, self.problem.constants)
-        return ca.vertcat(*[values[c] for c in RESPONSE_COEFFICIENTS])
+        """The carried parameters of a design (:func:`carried_parameters`)."""
+        return carried_parameters(self.problem, design)
 
     def theta(self, design: Mapping[str, Any]) -> Any:
         """The scaled coordinates of a design (numbers or symbols)."""
@@ -458,6 +492,7 @@ class Transcription:
         eps: float,
         vehicle: Any = None,
         passive_parameters: Any = None,
+        marches: Any = None,
     ) -> dict[str, Any]:
         """The starting point at ``design`` and the NLP's parameters.
 
@@ -466,17 +501,26 @@ class Transcription:
         symbols (``vehicle`` and ``passive_parameters`` as CasADi MX, for the
         export) both cars are marched by the symbolic
         :func:`~airspring.fit.collocation.march_function`, and the result is an
-        expression in them. Returns ``x0``, ``fixed`` (the parameters after
-        ``eps``), ``p`` (``[eps, fixed]``), ``lbx``, ``ubx`` and ``residual``,
-        the largest residual the marches left.
+        expression in them. ``marches``: the air car's marches at ``design`` and
+        ``eps`` made elsewhere (:func:`start_marches` of this transcription's
+        problem and mesh), used instead of marching here. Returns ``x0``,
+        ``fixed`` (the parameters after ``eps``), ``p`` (``[eps, fixed]``),
+        ``lbx``, ``ubx`` and ``residual``, the largest residual the marches left.
         """
         symbolic = vehicle is not None
         if not symbolic:
             vehicle = ca.DM([self.problem.vehicle_parameters[n] for n in VEHICLE_PARAMETERS])
         response = self.response(design)
+        given = marches
+        if given is not None and (symbolic or len(given) != len(self.roads) or any(
+                march[0].shape != (self.air_model.n_states, data.mesh.n_intervals) for march, data in zip(given, self.roads))):
+            raise ProblemError("Transcription.start: the marches given are not of this transcription's roads and mesh")
         marches, targets, residuals = [], [], []
-        for data in self.roads:
-            x0, xc, left = self._march(self.air_model, data, ca.vertcat(response, vehicle), eps, symbolic)
+        for index, data in enumerate(self.roads):
+            if given is None:
+                x0, xc, left = self._march(self.air_model, data, ca.vertcat(response, vehicle), eps, symbolic)
+            else:
+                x0, xc, left = given[index]
             marches.append((x0, xc))
             residuals.append(left)
             if data.samples is None:
@@ -529,11 +573,7 @@ class Transcription:
                 ca.DM.ones(1, n) * eps,
             )
             return x0, xc, ca.mmax(left)
-        trajectory = march(model, mesh, data.inputs, np.array(p, dtype=float).ravel(), np.array(initial).ravel(), eps=eps)
-        states = trajectory.states  # (n_x, N, d + 1)
-        x0 = ca.DM(states[:, :, 0])
-        xc = ca.DM(states[:, :, 1:].transpose(0, 2, 1).reshape(model.n_states * degree, n, order="F"))
-        return x0, xc, trajectory.diagnostics["max_residual"]
+        return _march_numbers(model, mesh, data.inputs, data.start_height, p, eps)
 
     def _body_points(self, model: Model, x0: Any, xc: Any) -> Any:
         """The body displacement at every point, column-major ``(d + 1, N)``."""
