@@ -137,3 +137,31 @@ def test_static_load_mode_carries_the_body_and_reports_the_cost(article):
     assert comparison["objective"] == pytest.approx(result.objective)
     free_residual = static_load_residual(comparison["free_design"], article.constants, article.passive_parameters["sprung_mass"])
     assert abs(free_residual) > 0.1  # the free design does not carry the body (measured: 3.7 times the load)
+
+
+@pytest.mark.slow
+def test_the_check_makes_the_exact_and_the_smooth_run_together_and_apart_if_that_fails(article, monkeypatch):
+    """validation.run_groups pairs each fitted road's exact and smooth run of the identified
+    GENSYS car (one integration, simulate_together); when the pair fails, each run is made
+    alone, and the runs agree with the pair's to the integrator's tolerance (5e-8 m)."""
+    from airspring.analysis import validation
+    from airspring.errors import SolveError
+
+    problem = article.with_options(horizon=4.0)
+    tasks = validation.check_tasks(problem)
+    groups = validation.run_groups(problem, tasks)
+    assert groups[:4] == [((n, "exact", None), (n, "smooth", None)) for n in ("sine", "square", "sawtooth")] + [
+        (("random", "exact", None),)]
+    assert all(len(group) == 1 for group in groups[4:]) and sorted(map(str, (t for g in groups for t in g))) == sorted(map(str, tasks))
+    result = identify(problem)
+    together = validation.air_runs(result, validation.helper_tasks(problem))
+
+    def broken(*arguments):
+        raise SolveError("the pair could not be integrated")
+
+    monkeypatch.setattr(validation, "paired_simulation", broken)
+    apart = validation.air_runs(result, validation.helper_tasks(problem))
+    assert list(together) == list(apart) == validation.helper_tasks(problem)
+    for task, run in together.items():
+        assert np.max(np.abs(run["body_displacement"] - apart[task]["body_displacement"])) < 5e-8, task
+        assert run.settings["smoothing"] == task[1]

@@ -526,3 +526,42 @@ def test_the_checks_adams_runs_agree_with_a_tight_bdf_run(article, road_name):
     tight = simulate(build_air_quarter_car(article.constants, smoothing="exact"), {**design, **article.vehicle_parameters},
                      road, times=run.time, tolerances={"reltol": 1e-12, "abstol": 1e-14})
     assert np.max(np.abs(run["body_displacement"] - tight["body_displacement"])) < 1e-7
+
+
+@pytest.mark.parametrize("road", [Sine(), Square(), Sawtooth()], ids=["sine", "square", "sawtooth"])
+def test_two_cars_simulated_together_are_each_as_accurate_as_alone(road):
+    """simulate_together integrates the exact and the smooth air car as one ODE. Against each
+    car's own run at reltol 1e-12, at the same reltol 1e-8 as a run alone: every state within
+    three times that run's error (measured at most 2.5, the sine road's internal velocity), the
+    body displacement within 2e-8 m (measured 3e-9 to 1.2e-8 m together, 4e-9 to 2e-8 m
+    alone), and the difference of the two cars, the smoothing's share (0.9e-7 to 3.6e-7 m
+    here), is the tight runs' to 1e-9 m (measured 2.8e-10 m). Names, outputs and the road are
+    each car's own."""
+    from airspring.analysis.simulation import simulate_together
+
+    exact = build_air_quarter_car(CONSTANTS_A, smoothing="exact")
+    smooth = build_air_quarter_car(CONSTANTS_A, smoothing="smooth", eps=1e-3)
+    times = np.linspace(0.0, 4.0, 4001)
+    loose = {"reltol": 1e-8, "abstol": 1e-10, "linear_multistep_method": "adams"}
+    tight = {"reltol": 1e-12, "abstol": 1e-14, "linear_multistep_method": "adams"}
+    together = simulate_together(exact, smooth, AIR, road, times=times, tolerances=loose)
+    for run, car in zip(together, (exact, smooth)):
+        reference = simulate(car, AIR, road, times=times, tolerances=tight)
+        alone = simulate(car, AIR, road, times=times, tolerances=loose)
+        assert run.model == car.name and tuple(run.states) == car.states and tuple(run.outputs) == car.outputs
+        assert run.settings["smoothing"] == car.settings["smoothing"]
+        for name in car.states:
+            error, own = (float(np.max(np.abs(r[name] - reference[name]))) for r in (run, alone))
+            assert error <= 3 * own + 1e-9 * max(1.0, float(np.max(np.abs(reference[name])))), (name, error, own)
+        assert np.max(np.abs(run["body_displacement"] - reference["body_displacement"])) < 2e-8
+        np.testing.assert_array_equal(run.road_displacement, reference.road_displacement)
+    tight_pair = [simulate(car, AIR, road, times=times, tolerances=tight)["body_displacement"] for car in (exact, smooth)]
+    effect = together[1]["body_displacement"] - together[0]["body_displacement"]
+    assert np.max(np.abs(effect - (tight_pair[1] - tight_pair[0]))) < 1e-9
+
+
+def test_only_cars_of_the_same_parameters_are_paired():
+    from airspring.physics.model import paired_model
+
+    with pytest.raises(ParameterError, match="paired_model needs two cars of the same inputs and parameters"):
+        paired_model(build_air_quarter_car(CONSTANTS_A), build_passive_quarter_car())

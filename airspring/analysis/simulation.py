@@ -36,10 +36,10 @@ import numpy as np
 from airspring.errors import ParameterError, SolveError
 from airspring.memo import remembered
 from airspring.numerics import SPLINE_REACH, evaluate, uniform_cubic_spline
-from airspring.physics.model import Model
+from airspring.physics.model import PAIR_PREFIX, Model, paired_model
 
 __all__ = ["Trajectory", "simulate", "simulator_function", "RoadShape", "DEFAULT_TOLERANCES", "remember_road_samples",
-           "prepare_simulation"]
+           "prepare_simulation", "simulate_together", "prepare_together"]
 
 #: CVODES options: tight tolerances, and room for the steps a 20 s road needs
 #: between two output times at them (the default 10000 is not enough).
@@ -492,3 +492,57 @@ def simulate(
         model=model.name,
         settings={"integrator": "cvodes", **options, "eps": width, "smoothing": model.settings.get("smoothing")},
     )
+
+
+#: The paired models of :func:`simulate_together`, by their two cars.
+_PAIRS: dict[tuple[Model, Model], Model] = {}
+
+
+def _pair(first: Model, second: Model) -> Model:
+    return remembered(_PAIRS, (first, second), lambda: paired_model(first, second), 4)
+
+
+def prepare_together(first: Model, second: Model, road: Any, *, times: Sequence[float] | np.ndarray | None = None,
+                     duration: float | None = None, eps: float | None = None,
+                     tolerances: Mapping[str, float] | None = None) -> None:
+    """Build the simulator :func:`simulate_together` would use, without integrating."""
+    width = second.settings.get("eps", 1e-3) if eps is None else eps
+    prepare_simulation(_pair(first, second), road, times=times, duration=duration, eps=width, tolerances=tolerances)
+
+
+def simulate_together(
+    first: Model,
+    second: Model,
+    parameters: Mapping[str, float],
+    road: Any,
+    *,
+    times: Sequence[float] | np.ndarray | None = None,
+    duration: float | None = None,
+    eps: float | None = None,
+    tolerances: Mapping[str, float] | None = None,
+) -> tuple[Trajectory, Trajectory]:
+    """:func:`simulate` of two cars of the same parameters on one road, both from rest, in
+    one integration (:func:`~airspring.physics.model.paired_model`): their two
+    trajectories. ``eps`` (default: the second car's setting) is the width of whichever
+    is smooth. The integrator's error test holds for both at every step, so each is as
+    accurate as when simulated alone; the steps are those the harder car needs.
+    """
+    grid = _time_grid(times, duration)
+    width = float(second.settings.get("eps", 1e-3) if eps is None else eps)
+    height = float(road.displacement(grid[0]))
+    start = np.concatenate([first.initial_state(height), second.initial_state(height)])
+    both = simulate(_pair(first, second), parameters, road, times=grid, initial_state=start, eps=width,
+                    tolerances=tolerances)
+
+    def part(model: Model, prefix: str) -> Trajectory:
+        return Trajectory(
+            time=both.time,
+            states={name: both.states[prefix + name] for name in model.states},
+            outputs={name: both.outputs[prefix + name] for name in model.outputs},
+            road_displacement=both.road_displacement,
+            road_rate=both.road_rate,
+            model=model.name,
+            settings={**both.settings, "smoothing": model.settings.get("smoothing"), "simulated_with": both.model},
+        )
+
+    return part(first, ""), part(second, PAIR_PREFIX)

@@ -48,6 +48,8 @@ __all__ = [
     "check_tasks",
     "exact_tasks",
     "helper_tasks",
+    "run_groups",
+    "paired_simulation",
     "prepare_air_simulations",
     "air_tolerances",
     "AIR_INTEGRATOR_OPTIONS",
@@ -194,20 +196,54 @@ def exact_tasks(problem: Any) -> list[Task]:
 
 def helper_tasks(problem: Any) -> list[Task]:
     """The runs of :func:`check_tasks` the pipeline's helper makes after the solve: the exact
-    runs (it draws the figures from them), then the other air-spring model's on the check roads,
-    whose simulators it builds while Ipopt solves. On the article's case that is the polytropic
-    car on the random road: the two processes' shares are then within 0.03 s of each other
-    (0.93 s and 0.95 s after the solve), where without it the main process had 0.1 s more."""
-    other = next(m for m in AIR_MODELS if m != problem.air_spring_model)
-    return exact_tasks(problem) + [(road.name, "exact", other) for road in problem.checks]
+    runs (it draws the figures from them) and the smooth ones, made with them (:func:`run_groups`),
+    whose simulators it builds while Ipopt solves. The other air-spring model's runs are the
+    main process's."""
+    return [task for task in check_tasks(problem) if task[2] is None]
+
+
+def run_groups(problem: Any, tasks: Sequence[Task]) -> list[tuple[Task, ...]]:
+    """The integrations that make ``tasks``, in their order: the exact and the smooth run of the
+    identified GENSYS car on one road as one integration of both cars
+    (:func:`~airspring.analysis.simulation.simulate_together`: on the article's check 0.04 to
+    0.09 s a road against 0.06 to 0.15 s apart, one simulator instead of two), every other run
+    alone. The polytropic car is always simulated alone, for its domain check."""
+    present, groups, placed = set(tasks), [], set()
+    for task in tasks:
+        if task in placed:
+            continue
+        name, smoothing, model = task
+        partner = (name, "smooth" if smoothing == "exact" else "exact", None)
+        if model is None and problem.air_spring_model != "polytropic" and partner in present and partner not in placed:
+            group = tuple(sorted((task, partner), key=lambda t: t[1] != "exact"))  # the exact run first
+        else:
+            group = (task,)
+        groups.append(group)
+        placed.update(group)
+    return groups
+
+
+def _made(problem: Any, design: dict[str, float], group: tuple[Task, ...],
+          eps: float) -> dict[Task, Trajectory | IntegratorFailure]:
+    """The runs of one group of :func:`run_groups`, each a Trajectory or the reason it failed. A
+    pair the integrator cannot follow is simulated apart, so that each car's failure is its own."""
+    if len(group) == 2:
+        made = _attempt(group[0][0], "air (exact and smooth models)", paired_simulation, problem, design,
+                        group[0][0], eps)
+        if not isinstance(made, IntegratorFailure):
+            return dict(zip(group, made))
+    return {task: _attempt(task[0], _car_text(task), air_simulation, problem, design, task[0], task[1], eps, task[2])
+            for task in group}
 
 
 def air_runs(result: IdentificationResult, tasks: Sequence[Task]) -> dict[Task, Trajectory | IntegratorFailure]:
     """The runs ``tasks`` (:func:`check_tasks`) at the identified design, each a Trajectory or the
     reason it failed."""
     problem, eps = result.problem, _final_eps(result)
-    return {task: _attempt(task[0], _car_text(task), air_simulation, problem, result.design, task[0], task[1], eps,
-                           task[2]) for task in tasks}
+    runs: dict[Task, Trajectory | IntegratorFailure] = {}
+    for group in run_groups(problem, tasks):
+        runs.update(_made(problem, result.design, group, eps))
+    return {task: runs[task] for task in tasks}
 
 
 def exact_runs(result: IdentificationResult) -> dict[str, Trajectory | IntegratorFailure]:
@@ -310,6 +346,18 @@ def air_simulation(problem: Any, design: dict[str, float], name: str, smoothing:
 AIR_INTEGRATOR_OPTIONS: dict[str, str] = {"linear_multistep_method": "adams"}
 
 
+def paired_simulation(problem: Any, design: dict[str, float], name: str, eps: float) -> tuple[Trajectory, Trajectory]:
+    """The exact and the smooth (width ``eps``) GENSYS car at ``design`` on the road called
+    ``name``, in one integration: :func:`air_simulation`'s two runs."""
+    from airspring.analysis.simulation import simulate_together
+
+    road, exact, _ = _air_car(problem, name, "exact", eps, None)
+    _, smooth, _ = _air_car(problem, name, "smooth", eps, None)
+    times = sample_grid(problem.horizon, problem.validation.sample_step)
+    return simulate_together(exact, smooth, {**design, **problem.vehicle_parameters}, road, times=times, eps=eps,
+                             tolerances=air_tolerances(problem))
+
+
 def air_tolerances(problem: Any) -> dict[str, Any]:
     """The CVODES options of the air car's runs of the check: the problem's tolerances and
     :data:`AIR_INTEGRATOR_OPTIONS`."""
@@ -342,15 +390,20 @@ def _build_air_car(constants: Any, smoothing: str, eps: float, model: str) -> An
 def prepare_air_simulations(problem: Any, eps: float, tasks: Sequence[Task]) -> None:
     """Build ahead the simulators of ``tasks`` (:func:`check_tasks`) at the width ``eps``, so that
     their :func:`air_runs` in this process only integrate. Nothing here depends on the design."""
-    from airspring.analysis.simulation import prepare_simulation
+    from airspring.analysis.simulation import prepare_simulation, prepare_together
     from airspring.physics.polytropic import prepare_polytropic
 
     times = sample_grid(problem.horizon, problem.validation.sample_step)
-    for name, smoothing, model in tasks:
+    for group in run_groups(problem, tasks):
+        name, smoothing, model = group[0]
         road, car, polytropic = _air_car(problem, name, smoothing, eps, model)
-        prepare = prepare_polytropic if polytropic else prepare_simulation
         try:
-            prepare(car, road, times=times, tolerances=air_tolerances(problem))
+            if len(group) == 2:
+                prepare_together(car, _air_car(problem, name, "smooth", eps, None)[1], road, times=times, eps=eps,
+                                 tolerances=air_tolerances(problem))
+            else:
+                prepare = prepare_polytropic if polytropic else prepare_simulation
+                prepare(car, road, times=times, tolerances=air_tolerances(problem))
         except AirspringError:  # the run itself will say what is wrong
             pass
 
@@ -391,16 +444,16 @@ def validate_result(
             known = references.get(name)
             if isinstance(known, Trajectory) and known.time.shape == times.shape:
                 remember_road_samples(road, times, known.road_displacement, known.road_rate)
-    remote = {task: executor.submit(air_simulation, problem, result.design, task[0], task[1], final_eps, task[2])
-              for task in tasks[1::2]} if executor is not None else {}
-    for task in tasks:
-        if task not in remote:
-            runs[task] = _attempt(task[0], _car_text(task), air_simulation, problem, result.design, task[0], task[1],
-                                  final_eps, task[2])
+    groups = run_groups(problem, tasks)
+    remote = {group: executor.submit(_made, problem, result.design, group, final_eps)
+              for group in groups[1::2]} if executor is not None else {}
+    for group in groups:
+        if group not in remote:
+            runs.update(_made(problem, result.design, group, final_eps))
     if references is None:
         references = reference_simulations(problem)
-    for task, future in remote.items():
-        runs[task] = _attempt(task[0], _car_text(task), future.result)
+    for future in remote.values():
+        runs.update(future.result())
     if elsewhere is not None:
         made = elsewhere[1]
         try:

@@ -24,7 +24,7 @@ import numpy as np
 
 from airspring.errors import ParameterError
 
-__all__ = ["Model", "SMOOTHING_MODES", "check_smoothing", "make_model", "symbols"]
+__all__ = ["Model", "SMOOTHING_MODES", "check_smoothing", "make_model", "symbols", "paired_model", "PAIR_PREFIX"]
 
 SMOOTHING_MODES = ("exact", "smooth")
 
@@ -223,3 +223,50 @@ def make_model(name: str, *, outputs: Mapping[str, ca.SX], settings: Mapping[str
     names = (*parts["states"], *parts["inputs"], *parts["parameters"], *outputs)
     return Model(name=name, outputs=tuple(outputs), output_expressions=dict(outputs), settings=dict(settings),
                  units=units(names), **parts)
+
+
+#: The prefix of the second car's names in a :func:`paired_model`.
+PAIR_PREFIX = "second_"
+
+
+def paired_model(first: Model, second: Model) -> Model:
+    """Two cars of the same parameters on the same road as one model: one ODE, so that one
+    integration gives both (:func:`airspring.analysis.simulation.simulate_together`).
+
+    The states, outputs and the jump map are the first car's followed by the second's,
+    whose names get :data:`PAIR_PREFIX`; inputs, parameters and the width ``eps`` are
+    shared. The integrator's error test then holds for both cars at every step. On the
+    article's check the exact and the smooth air car on the sine road took 0.028 s
+    together against 0.030 s and 0.024 s apart: the steps the exact car needs carry the
+    smooth one (docs/performance.md, sixth pass).
+    """
+    if first.parameters != second.parameters or first.inputs != second.inputs:
+        raise ParameterError(f"paired_model needs two cars of the same inputs and parameters; {first.name} has "
+                             f"{', '.join(first.parameters)} and {second.name} has {', '.join(second.parameters)}")
+    states = tuple(PAIR_PREFIX + n for n in second.states)
+    x2, _ = symbols(states)
+    old = ca.vertcat(second.x, second.u, second.p, second.eps, second.jump_size)
+    new = ca.vertcat(x2, first.u, first.p, first.eps, first.jump_size)
+
+    def moved(expression: ca.SX) -> ca.SX:
+        return ca.substitute(expression, old, new)
+
+    outputs = {**first.output_expressions, **{PAIR_PREFIX + n: moved(e) for n, e in second.output_expressions.items()}}
+    units = {**first.units, **{PAIR_PREFIX + n: u for n, u in second.units.items()}}
+    return Model(
+        name=f"{first.name}_and_{second.name}",
+        states=first.states + states,
+        inputs=first.inputs,
+        parameters=first.parameters,
+        outputs=tuple(outputs),
+        x=ca.vertcat(first.x, x2),
+        u=first.u,
+        p=first.p,
+        eps=first.eps,
+        xdot=ca.vertcat(first.xdot, moved(second.xdot)),
+        output_expressions=outputs,
+        jump_size=first.jump_size,
+        x_after_jump=ca.vertcat(first.x_after_jump, moved(second.x_after_jump)),
+        settings={"pair": (first, second), "eps": second.settings.get("eps", first.settings.get("eps", 1e-3))},
+        units=units,
+    )
