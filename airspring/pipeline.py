@@ -380,16 +380,22 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
                                       f"{given_text(problem)}") from error
     result = report.result
     clock = time.perf_counter()
-    drawn = elsewhere = None
+    drawn = elsewhere = made = None
     if helper is not None and folder is not None:
-        # the helper makes the exact runs (and the other air-spring model's on the check roads) and
-        # then draws the figures from them, while this process makes the smooth runs and the other
-        # model's on the fitted roads (about as long: validation.helper_tasks, docs/performance.md)
-        from airspring.analysis.validation import helper_tasks
+        # the helper makes the identified car's runs on the roads with jumps and then draws the
+        # figures from their exact runs and from those of the other roads, made here first and
+        # handed over; then this process makes the other air-spring model's runs (about as long
+        # in all: validation.helper_tasks, docs/performance.md)
+        from airspring.analysis.validation import air_runs, handed_tasks, helper_tasks
         from airspring.output.files import figures_of_kept_runs, kept_exact_runs
 
         exact = helper.submit(kept_exact_runs, result)
-        drawn = helper.submit(figures_of_kept_runs, Path(folder), result)
+        try:
+            made = air_runs(result, handed_tasks(problem))
+        except Exception:  # unforeseen: the check below makes them again and says what failed
+            made = {}
+        drawn = helper.submit(figures_of_kept_runs, Path(folder), result,
+                              {task[0]: run for task, run in made.items() if task[1] == "exact"})
         elsewhere = (helper_tasks(problem), exact)
     known = None
     if references is not None:
@@ -398,8 +404,8 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
         except Exception:  # the helper is gone (killed, out of memory): simulate here instead
             known = None
     try:
-        report.checks = (validate_result(result, references=known, elsewhere=elsewhere) if elsewhere is not None
-                         else validate_result(result, references=known, executor=helper))
+        report.checks = (validate_result(result, references=known, elsewhere=elsewhere, made=made)
+                         if elsewhere is not None else validate_result(result, references=known, executor=helper))
         report.timing = {**result.timing, "validate": time.perf_counter() - clock}
         report.document = result_document(result, report.checks, report.timing)
     except Exception as error:  # unforeseen, after the fit: keep the fit, say what failed

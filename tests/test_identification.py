@@ -165,3 +165,16 @@ def test_the_check_makes_the_exact_and_the_smooth_run_together_and_apart_if_that
     for task, run in together.items():
         assert np.max(np.abs(run["body_displacement"] - apart[task]["body_displacement"])) < 5e-8, task
         assert run.settings["smoothing"] == task[1]
+
+
+def test_the_checks_runs_are_shared_between_the_processes_once_each(article):
+    """The pipeline's helper makes the identified car's runs on the roads with jumps, the main
+    process those on the other roads first (handed to the helper's figures), then the other
+    air-spring model's: every run of the check once."""
+    from airspring.analysis import validation
+
+    there, handed = validation.helper_tasks(article), validation.handed_tasks(article)
+    assert there == [(n, s, None) for s in ("exact", "smooth") for n in ("square", "sawtooth")]
+    assert handed == [("sine", "exact", None), ("random", "exact", None), ("sine", "smooth", None)]
+    rest = [task for task in validation.check_tasks(article) if task not in there + handed]
+    assert rest == [(n, "exact", "polytropic") for n in ("sine", "square", "sawtooth", "random")]

@@ -48,6 +48,7 @@ __all__ = [
     "check_tasks",
     "exact_tasks",
     "helper_tasks",
+    "handed_tasks",
     "run_groups",
     "paired_simulation",
     "prepare_air_simulations",
@@ -195,11 +196,22 @@ def exact_tasks(problem: Any) -> list[Task]:
 
 
 def helper_tasks(problem: Any) -> list[Task]:
-    """The runs of :func:`check_tasks` the pipeline's helper makes after the solve: the exact
-    runs (it draws the figures from them) and the smooth ones, made with them (:func:`run_groups`),
-    whose simulators it builds while Ipopt solves. The other air-spring model's runs are the
-    main process's."""
-    return [task for task in check_tasks(problem) if task[2] is None]
+    """The runs of :func:`check_tasks` the pipeline's helper makes after the solve: the identified
+    car's on the fitted roads with jumps (the longer runs: 0.09 s against 0.04 s for the sine
+    road), exact and smooth made together (:func:`run_groups`), whose simulators it builds while
+    Ipopt solves; it draws the figures from the exact ones. The main process makes the rest,
+    :func:`handed_tasks` first."""
+    jumps = {case.name for case in problem.roads if case.road.jumps(0.0, problem.horizon)}
+    return [task for task in check_tasks(problem) if task[2] is None and task[0] in jumps]
+
+
+def handed_tasks(problem: Any) -> list[Task]:
+    """The identified car's other runs (the fitted roads without jumps, the check roads): the
+    pipeline's main process makes them first and hands the exact ones to the helper's figures,
+    so that both processes make about half of the runs the figures wait for (on the article's
+    case the helper's share after the solve was otherwise the longer one by 0.2 s)."""
+    there = set(helper_tasks(problem))
+    return [task for task in check_tasks(problem) if task[2] is None and task not in there]
 
 
 def run_groups(problem: Any, tasks: Sequence[Task]) -> list[tuple[Task, ...]]:
@@ -414,6 +426,7 @@ def validate_result(
     references: Mapping[str, Trajectory] | None = None,
     executor: Any = None,
     elsewhere: tuple[Sequence[Task], Any] | None = None,
+    made: Mapping[Task, Trajectory | IntegratorFailure] | None = None,
 ) -> tuple[RoadValidation, ...]:
     """Re-simulate the fitted roads and the check roads at the identified design.
 
@@ -429,6 +442,8 @@ def validate_result(
         the exact runs meanwhile): the tasks (:func:`check_tasks`) and the future
         of their :func:`air_runs`. The other runs are made here, then these are
         waited for; if the future fails, they are made here too.
+    made : mapping, optional
+        Runs of :func:`check_tasks` already made (:func:`air_runs`), not made again.
     """
     problem = result.problem
     times = sample_grid(problem.horizon, problem.validation.sample_step)
@@ -436,8 +451,8 @@ def validate_result(
     fits = {fit.name: fit for fit in result.roads}
     other = next(m for m in AIR_MODELS if m != problem.air_spring_model)
     given = [] if elsewhere is None else list(elsewhere[0])
-    tasks = [task for task in check_tasks(problem) if task not in given]
-    runs: dict[Task, Trajectory | IntegratorFailure] = {}
+    runs: dict[Task, Trajectory | IntegratorFailure] = dict(made or {})
+    tasks = [task for task in check_tasks(problem) if task not in given and task not in runs]
 
     if references is not None:  # the road samples the helper computed: not sampled again here
         for name, road, _ in _roads(problem):

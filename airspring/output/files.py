@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import csv
 import io
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -163,8 +163,8 @@ def _result_key(result: IdentificationResult) -> tuple:
 
 def kept_exact_runs(result: IdentificationResult) -> dict[tuple, Any]:
     """For a helper process: the integrator's runs of :func:`airspring.analysis.validation.helper_tasks`
-    (:func:`~airspring.analysis.validation.air_runs`, keyed by task); the exact runs of the
-    identified car are kept here for :func:`figures_of_kept_runs`, which the same process draws next."""
+    (:func:`~airspring.analysis.validation.air_runs`, keyed by task); the exact ones are kept
+    here for :func:`figures_of_kept_runs`, which the same process draws next."""
     from airspring.analysis.validation import air_runs, helper_tasks
 
     runs = air_runs(result, helper_tasks(result.problem))
@@ -173,20 +173,23 @@ def kept_exact_runs(result: IdentificationResult) -> dict[tuple, Any]:
     return runs
 
 
-def figures_of_kept_runs(folder: Path, result: IdentificationResult) -> Exception | None:
+def figures_of_kept_runs(folder: Path, result: IdentificationResult,
+                         handed: Mapping[str, Any] | None = None) -> Exception | None:
     """For a helper process: the figures, drawn from the exact runs :func:`kept_exact_runs` made
-    (made again if this process does not hold them), while the other process makes the check's
-    other runs and writes the CSVs. Returns the exception that stopped them, or None.
+    and those ``handed`` over (by road; made by the other process), while the other process
+    makes the check's other runs and writes the CSVs. Runs this process does not hold are made
+    here. Returns the exception that stopped them, or None.
 
-    A road whose exact run worked gets its figure even if its smooth run (made
-    elsewhere) failed."""
-    from airspring.analysis.validation import exact_checks, exact_runs
+    A road whose exact run worked gets its figure even if its smooth run failed."""
+    from airspring.analysis.validation import air_runs, exact_checks, exact_tasks
 
     for name in output_names(result.problem):  # every name is checked before anything is written
         output_path(folder, name)
-    runs = _KEPT.pop(_result_key(result), None)
+    runs = {**_KEPT.pop(_result_key(result), {}), **(handed or {})}
+    missing = [task for task in exact_tasks(result.problem) if task[0] not in runs]
+    runs.update({task[0]: run for task, run in air_runs(result, missing).items()})
     try:
-        write_figures(folder, exact_checks(result, runs if runs is not None else exact_runs(result)), result.success)
+        write_figures(folder, exact_checks(result, runs), result.success)
     except Exception as error:
         return error
     return None
