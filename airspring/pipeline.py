@@ -248,12 +248,15 @@ def check_options(problem: Problem, options: RunOptions, *, scheduler_timeout: f
         check_scheduler(options.scheduler, timeout=scheduler_timeout)
 
 
-def _warm_up(problem: Problem) -> None:
+def _warm_up(problem: Problem) -> dict[str, str]:
     """Import the figure code in the helper process while the main one solves, and make the
-    figures' canvases (:func:`airspring.output.files.prepare_figures`)."""
+    figures' canvases (:func:`airspring.output.files.prepare_figures`). Returns the versions
+    for ``result.json`` (:func:`airspring.output.document.versions`), found there."""
+    from airspring.output.document import versions
     from airspring.output.files import prepare_figures
 
     prepare_figures(problem)
+    return versions()
 
 
 def run(
@@ -348,10 +351,11 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
 
         first = helper.submit(solve_first_horizon, problem)
     references = helper.submit(reference_simulations, problem) if helper is not None else None
+    warm = None
     if helper is not None and folder is not None:  # the figures' canvases and the exact runs' simulators,
         from airspring.analysis.validation import helper_tasks, prepare_air_simulations  # made there while Ipopt solves
 
-        helper.submit(_warm_up, problem)
+        warm = helper.submit(_warm_up, problem)
         helper.submit(prepare_air_simulations, problem, float(problem.eps_schedule[-1]), helper_tasks(problem))
     report = RunReport(result=None)
     if options.multistart:
@@ -403,6 +407,13 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
             known = references.result()
         except Exception:  # the helper is gone (killed, out of memory): simulate here instead
             known = None
+    if warm is not None:
+        try:
+            from airspring.output.document import known_versions
+
+            known_versions(warm.result())
+        except Exception:  # the helper is gone: result.json finds the versions here
+            pass
     try:
         report.checks = (validate_result(result, references=known, elsewhere=elsewhere, made=made)
                          if elsewhere is not None else validate_result(result, references=known, executor=helper))

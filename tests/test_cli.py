@@ -362,3 +362,21 @@ def test_default_run(tmp_path):
         assert (tmp_path / "out" / f"{name}.csv").is_file()
         assert (tmp_path / "out" / f"{name}.png").is_file()
     assert not (tmp_path / "runs").exists()
+
+
+def test_the_versions_found_by_the_helper_are_those_found_here(monkeypatch):
+    """result.json's versions: found once per process, from matplotlib's module where it is
+    imported (the helper) or its installed metadata (the main process); the helper's are
+    handed over (document.known_versions) and are the same."""
+    from importlib import metadata
+
+    import matplotlib
+
+    from airspring.output import document
+
+    monkeypatch.setattr(document, "_VERSIONS", {})
+    found = document.versions()
+    assert found["matplotlib"] == matplotlib.__version__ == metadata.version("matplotlib")
+    monkeypatch.setattr(document, "_VERSIONS", {})
+    document.known_versions(dict(found, python="handed over"))
+    assert document.versions() == dict(found, python="handed over")

@@ -28,10 +28,32 @@ from airspring.registry import COEFFICIENTS, DESIGN_PARAMETERS, unit
 __all__ = ["result_document", "versions"]
 
 
+#: :func:`versions` as found once in this process, or handed over by another (:func:`known_versions`).
+_VERSIONS: dict[str, str] = {}
+
+
+def known_versions(found: dict[str, str]) -> None:
+    """Take :func:`versions` as another process of the same run found them (the pipeline's
+    helper, which imports matplotlib anyway): reading matplotlib's installed metadata here
+    costs 0.045 s, most of it importing ``importlib.metadata``."""
+    _VERSIONS.update(found)
+
+
 def versions() -> dict[str, str]:
-    """Versions of what produced a result. Matplotlib's is read from its installed metadata:
-    importing it here would cost the main process 0.25 s (the figures are drawn in the helper)."""
+    """Versions of what produced a result. Matplotlib's is its module's when it is imported,
+    else read from its installed metadata: importing it here would cost the main process
+    0.25 s (the figures are drawn in the helper)."""
+    if not _VERSIONS:
+        _VERSIONS.update(_found_versions())
+    return dict(_VERSIONS)
+
+
+def _found_versions() -> dict[str, str]:
+    import sys
     from importlib import metadata
+
+    if "matplotlib" in sys.modules:
+        return _versions_with(sys.modules["matplotlib"].__version__)
 
     try:
         matplotlib = metadata.version("matplotlib")
@@ -39,6 +61,10 @@ def versions() -> dict[str, str]:
         import matplotlib as module
 
         matplotlib = module.__version__
+    return _versions_with(matplotlib)
+
+
+def _versions_with(matplotlib: str) -> dict[str, str]:
     return {
         "airspring": __version__,
         "casadi": ca.__version__,
