@@ -368,3 +368,26 @@ def test_the_output_map_shares_p_and_eps_and_is_kept():
         alone = alone if isinstance(alone, (list, tuple)) else [alone]
         for whole, one in zip(together, alone):
             assert_allclose(whole[:, k], np.array(one).ravel(), rtol=0, atol=0)
+
+
+def test_the_outputs_over_a_long_grid_are_mapped_in_blocks_to_the_same_numbers():
+    """Model.outputs_over maps the output function over blocks of OUTPUT_BLOCK columns (a
+    Function's first map costs about 1 µs a column): the same numbers, bit for bit, as one map
+    over every column, with MX and with numbers."""
+    from airspring.physics.model import OUTPUT_BLOCK
+
+    car = build_passive_quarter_car(smoothing="smooth", eps=1e-3)
+    columns = 2 * OUTPUT_BLOCK + 503
+    x = random_states(columns, car.n_states, seed=5).T
+    u = np.vstack([np.linspace(-0.1, 0.1, columns), np.linspace(0.5, -0.5, columns)])
+    p = 1.0 + np.arange(len(car.parameters), dtype=float)
+    whole = [np.array(v) for v in car.output_function_eps.map(columns)(x, u, np.tile(p[:, None], columns), 2e-3)]
+    blocked = [np.array(v) for v in car.outputs_over(ca.DM(x), ca.DM(u), ca.DM(p), 2e-3)]
+    symbols = ca.MX.sym("x", car.n_states, columns), ca.MX.sym("u", 2, columns), ca.MX.sym("p", len(car.parameters))
+    function = ca.Function("blocked", list(symbols), car.outputs_over(*symbols, 2e-3))
+    through_mx = [np.array(v) for v in function(x, u, p)]
+    assert len(whole) == len(blocked) == len(through_mx) == len(car.outputs)
+    for a, b, c in zip(whole, blocked, through_mx):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(a, c)
+    assert set(car.__dict__["_output_maps"]) == {OUTPUT_BLOCK, 503}

@@ -302,9 +302,7 @@ def simulator_function(
             blocks += [values[:, : inside.size - 1], last]
     samples = ca.horzcat(*blocks)
     z_grid, v_grid = shape.on_grid(road_inputs, grid)
-    n = grid.size
-    evaluated = model.output_map(n)(samples, ca.vertcat(z_grid, v_grid), p, width)
-    evaluated = evaluated if isinstance(evaluated, (list, tuple)) else [evaluated]
+    evaluated = model.outputs_over(samples, ca.vertcat(z_grid, v_grid), p, width)
     outputs = [ca.MX(ca.DM(grid).T), z_grid, v_grid, samples, *evaluated]
     inputs = [*parameters.values(), *road_inputs.values()] + ([x0] if initial_state_input else [])
     input_names = [*model.parameters, *shape.names] + (["x0"] if initial_state_input else [])

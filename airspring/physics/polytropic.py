@@ -85,7 +85,7 @@ from airspring.errors import ParameterError, SolveError
 from airspring.memo import number_key, remembered
 from airspring.numerics import evaluate
 from airspring.physics.gensys import _resolve_constants, coefficient_expressions
-from airspring.physics.model import Model, check_smoothing, make_model, symbols
+from airspring.physics.model import OUTPUT_BLOCK, Model, check_smoothing, make_model, symbols
 from airspring.physics.quarter_car import tyre_force, tyre_kick
 from airspring.physics.smooth import sgnpow
 from airspring.registry import (
@@ -373,19 +373,24 @@ def smallest_bag_volume_ratio(trajectory: Any) -> float:
 
 
 #: The volume-ratio Functions mapped over a number of columns, by the ratios' serialised
-#: expressions and that number: making the map costs 0.02 s at 20,001 columns, and a
-#: simulation checks its volumes twice.
+#: expressions and that number (a simulation checks its volumes twice).
 _RATIO_MAPS: dict[tuple[str, int], ca.Function] = {}
 
 
 def _ratios(model: Model, states: np.ndarray, p: np.ndarray) -> dict[str, np.ndarray]:
-    """The three volume ratios at the columns of ``states`` (n_states x N)."""
+    """The three volume ratios at the columns of ``states`` (n_states x N), in blocks of
+    :data:`~airspring.physics.model.OUTPUT_BLOCK` columns (:meth:`Model.outputs_over` says why)."""
     columns = states.shape[1]
     function = ca.Function("volume_ratios", [model.x, model.p], [model.output_expressions[n] for n in VOLUME_RATIOS])
-    mapped = remembered(_RATIO_MAPS, (function.serialize(), columns),  # p shared by every column
-                        lambda: function.map("volume_ratios_map", "serial", columns, [1], []), 8)
-    evaluated = evaluate(mapped, [states, p])
-    return {name: np.array(value, dtype=float).ravel() for name, value in zip(VOLUME_RATIOS, evaluated)}
+    key = function.serialize()
+    blocks: list[list[np.ndarray]] = [[] for _ in VOLUME_RATIOS]
+    for start in range(0, columns, OUTPUT_BLOCK):
+        width = min(OUTPUT_BLOCK, columns - start)
+        mapped = remembered(_RATIO_MAPS, (key, width),  # p shared by every column
+                            lambda width=width: function.map("volume_ratios_map", "serial", width, [1], []), 8)
+        for block, value in zip(blocks, evaluate(mapped, [states[:, start:start + width], p])):
+            block.append(np.asarray(value, dtype=float).ravel())
+    return {name: np.concatenate(block) for name, block in zip(VOLUME_RATIOS, blocks)}
 
 
 def _outside_text(ratios: Mapping[str, np.ndarray], index: int) -> str:
