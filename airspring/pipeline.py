@@ -274,10 +274,12 @@ def run(
     every road (the continuation's first-horizon stage) while this one builds the
     full horizon's NLP; while Ipopt solves that (one core), the helper simulates
     the passive car for the integrator check (with ``write``, it also makes the
-    figures' canvases and builds the simulators of the air car's exact runs).
-    Then, with ``write``, the helper makes the exact runs and draws the figures
-    from them while this process makes the check's other runs and writes the
-    CSVs; without it, the check's runs are shared between the two.
+    figures' canvases and builds the simulators of its runs after the solve).
+    Then, with ``write``, the helper makes the identified car's runs on the
+    roads with jumps and draws the figures, while this process makes those on
+    the other roads (handing the exact ones over to the figures), the other
+    air-spring model's runs and the CSVs (:func:`~airspring.analysis.validation.helper_tasks`);
+    without it, the check's runs are shared between the two.
 
     Parameters
     ----------

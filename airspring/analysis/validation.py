@@ -42,7 +42,6 @@ __all__ = [
     "reference_simulations",
     "air_simulation",
     "validation_passed",
-    "exact_runs",
     "exact_checks",
     "air_runs",
     "check_tasks",
@@ -258,17 +257,11 @@ def air_runs(result: IdentificationResult, tasks: Sequence[Task]) -> dict[Task, 
     return {task: runs[task] for task in tasks}
 
 
-def exact_runs(result: IdentificationResult) -> dict[str, Trajectory | IntegratorFailure]:
-    """The air car, exact model, at the identified design on every road (fitted, then check
-    roads): the integrator's runs the check and the figures are made of."""
-    return {task[0]: run for task, run in air_runs(result, exact_tasks(result.problem)).items()}
-
-
 def exact_checks(result: IdentificationResult, runs: Mapping[str, Any],
                  references: Mapping[str, Any] | None = None) -> tuple[RoadValidation, ...]:
-    """:func:`validate_result`'s checks from the exact runs alone (:func:`exact_runs`): every
-    field but ``resimulated``, ``ride`` and ``smoothing_effect`` (None here), which need the
-    other runs. What the figures are drawn from."""
+    """:func:`validate_result`'s checks from the exact runs alone (by road: :func:`air_runs` of
+    :func:`exact_tasks`): every field but ``resimulated``, ``ride`` and ``smoothing_effect``
+    (None here), which need the other runs. What the figures are drawn from."""
     problem = result.problem
     references = reference_simulations(problem) if references is None else references
     times = sample_grid(problem.horizon, problem.validation.sample_step)
