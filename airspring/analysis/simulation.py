@@ -504,8 +504,7 @@ def prepare_together(first: Model, second: Model, road: Any, *, times: Sequence[
                      duration: float | None = None, eps: float | None = None,
                      tolerances: Mapping[str, float] | None = None) -> None:
     """Build the simulator :func:`simulate_together` would use, without integrating."""
-    width = second.settings.get("eps", 1e-3) if eps is None else eps
-    prepare_simulation(_pair(first, second), road, times=times, duration=duration, eps=width, tolerances=tolerances)
+    prepare_simulation(_pair(first, second), road, times=times, duration=duration, eps=eps, tolerances=tolerances)
 
 
 def simulate_together(
@@ -521,15 +520,14 @@ def simulate_together(
 ) -> tuple[Trajectory, Trajectory]:
     """:func:`simulate` of two cars of the same parameters on one road, both from rest, in
     one integration (:func:`~airspring.physics.model.paired_model`): their two
-    trajectories. ``eps`` (default: the second car's setting) is the width of whichever
-    is smooth. The integrator's error test holds for both at every step, so each is as
+    trajectories. ``eps`` (default: the second car's setting, the pair's) is the width of
+    whichever is smooth. The integrator's error test holds for both at every step, so each is as
     accurate as when simulated alone; the steps are those the harder car needs.
     """
     grid = _time_grid(times, duration)
-    width = float(second.settings.get("eps", 1e-3) if eps is None else eps)
     height = float(road.displacement(grid[0]))
     start = np.concatenate([first.initial_state(height), second.initial_state(height)])
-    both = simulate(_pair(first, second), parameters, road, times=grid, initial_state=start, eps=width,
+    both = simulate(_pair(first, second), parameters, road, times=grid, initial_state=start, eps=eps,
                     tolerances=tolerances)
 
     def part(model: Model, prefix: str) -> Trajectory:

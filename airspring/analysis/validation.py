@@ -356,8 +356,7 @@ def paired_simulation(problem: Any, design: dict[str, float], name: str, eps: fl
     ``name``, in one integration: :func:`air_simulation`'s two runs."""
     from airspring.analysis.simulation import simulate_together
 
-    road, exact, _ = _air_car(problem, name, "exact", eps, None)
-    _, smooth, _ = _air_car(problem, name, "smooth", eps, None)
+    road, exact, smooth = _paired_cars(problem, name, eps)
     times = sample_grid(problem.horizon, problem.validation.sample_step)
     return simulate_together(exact, smooth, {**design, **problem.vehicle_parameters}, road, times=times, eps=eps,
                              tolerances=air_tolerances(problem))
@@ -384,6 +383,12 @@ def _air_car(problem: Any, name: str, smoothing: str, eps: float, model: str | N
 _AIR_CARS: dict[tuple, Any] = {}
 
 
+def _paired_cars(problem: Any, name: str, eps: float) -> tuple[Any, Any, Any]:
+    """The road called ``name`` and the exact and smooth GENSYS cars :func:`paired_simulation` simulates on it."""
+    road, exact, _ = _air_car(problem, name, "exact", eps, None)
+    return road, exact, _air_car(problem, name, "smooth", eps, None)[1]
+
+
 def _build_air_car(constants: Any, smoothing: str, eps: float, model: str) -> Any:
     if model == "polytropic":
         from airspring.physics.polytropic import build_polytropic_quarter_car
@@ -401,12 +406,12 @@ def prepare_air_simulations(problem: Any, eps: float, tasks: Sequence[Task]) -> 
     times = sample_grid(problem.horizon, problem.validation.sample_step)
     for group in run_groups(problem, tasks):
         name, smoothing, model = group[0]
-        road, car, polytropic = _air_car(problem, name, smoothing, eps, model)
         try:
             if len(group) == 2:
-                prepare_together(car, _air_car(problem, name, "smooth", eps, None)[1], road, times=times, eps=eps,
-                                 tolerances=air_tolerances(problem))
+                road, exact, smooth = _paired_cars(problem, name, eps)
+                prepare_together(exact, smooth, road, times=times, eps=eps, tolerances=air_tolerances(problem))
             else:
+                road, car, polytropic = _air_car(problem, name, smoothing, eps, model)
                 prepare = prepare_polytropic if polytropic else prepare_simulation
                 prepare(car, road, times=times, tolerances=air_tolerances(problem))
         except AirspringError:  # the run itself will say what is wrong
