@@ -448,17 +448,18 @@ def test_a_simulator_is_built_once_and_kept(monkeypatch):
     options (prepare_simulation builds it ahead); a rebuilt model is the same model; another
     width, tolerance or road is another simulator. Kept or not, the run is the same."""
     import airspring.analysis.simulation as simulation
+    import airspring.analysis.stepwise as stepwise
     from airspring.analysis.simulation import prepare_simulation
     from airspring.physics.polytropic import build_polytropic_quarter_car, prepare_polytropic, simulate_polytropic
 
     built = []
-    real = simulation.simulator_function
 
-    def counting(*arguments, **options):
-        built.append(options["name"])
-        return real(*arguments, **options)
+    class Counting(stepwise.Stepwise):
+        def __init__(self, *arguments, **options):
+            built.append(options["name"])
+            super().__init__(*arguments, **options)
 
-    monkeypatch.setattr(simulation, "simulator_function", counting)
+    monkeypatch.setattr(stepwise, "Stepwise", Counting)
     monkeypatch.setattr(simulation, "_SIMULATORS", {})
     times = np.linspace(0.0, 1.5, 301)
     tolerances = {"reltol": 1e-8, "abstol": 1e-10}
@@ -486,6 +487,30 @@ def test_a_simulator_is_built_once_and_kept(monkeypatch):
     cold = simulate_polytropic(car, parameters, Sine(), times=times, tolerances=tolerances)
     assert len(built) > count
     np.testing.assert_array_equal(warm["body_displacement"], cold["body_displacement"])
+
+
+@pytest.mark.parametrize("car", ["passive", "air"])
+@pytest.mark.parametrize("road_kind", list(ROADS))
+def test_simulate_gives_the_exported_simulators_numbers_bit_for_bit(car: str, road_kind: str, tmp_path: Path):
+    """simulate() runs simulator_function's chain with numbers (analysis.stepwise), not built
+    into a Function: the same integrators, jump maps and outputs on the same numbers, so the
+    same trajectory to the last bit, on every kind of road (jumps on the grid, amplitude and
+    offset as inputs, a tabulated ISO 8608 road) and from a given initial state."""
+    from airspring.analysis.simulation import RoadShape, simulator_function
+    from airspring.numerics import evaluate
+
+    road = ROADS[road_kind][0](tmp_path)
+    model, values = (build_passive_quarter_car(), PASSIVE) if car == "passive" else (build_air_quarter_car(CONSTANTS_A), AIR)
+    start = model.initial_state(float(road.displacement(TIMES[0]))) + np.linspace(0.0, 1e-3, model.n_states)
+    trajectory = simulate(model, values, road, times=TIMES, initial_state=start)
+    function = simulator_function(model, road, TIMES, name="exported", initial_state_input=True)
+    exported = evaluate(function, [*model.parameter_vector(values), *RoadShape(road).values().values(), start])
+    assert any(j.time in TIMES for j in road.jumps(0.0, HORIZON)) == (road_kind in ("square", "sawtooth"))
+    np.testing.assert_array_equal(trajectory.state_matrix(), exported[3])
+    np.testing.assert_array_equal(trajectory.road_displacement, exported[1].ravel())
+    np.testing.assert_array_equal(trajectory.road_rate, exported[2].ravel())
+    for index, name in enumerate(model.outputs):
+        np.testing.assert_array_equal(trajectory.outputs[name], exported[4 + index].ravel())
 
 
 def test_evaluate_writes_the_outputs_the_ordinary_call_gives():

@@ -35,7 +35,7 @@ import numpy as np
 
 from airspring.errors import ParameterError, SolveError
 from airspring.memo import remembered
-from airspring.numerics import SPLINE_REACH, evaluate, uniform_cubic_spline
+from airspring.numerics import SPLINE_REACH, uniform_cubic_spline
 from airspring.physics.model import PAIR_PREFIX, Model, paired_model
 
 __all__ = ["Trajectory", "simulate", "simulator_function", "RoadShape", "DEFAULT_TOLERANCES", "remember_road_samples",
@@ -280,7 +280,7 @@ def simulator_function(
         state = ca.vertcat(*[height if n in ("body_displacement", "wheel_displacement") else ca.MX(0) for n in model.states])
     jump_sizes = shape.jumps(road_inputs, grid[0], grid[-1])
     blocks = [state]
-    affine = _AffinePieces(model, width, options, name)
+    affine = AffinePieces(model, width, options, name)
     for index, (t_a, t_b, k) in enumerate(shape.pieces(grid[0], grid[-1])):
         inside = np.nonzero((grid > t_a) & (grid <= t_b))[0]
         outputs_at = grid[inside].tolist()
@@ -319,7 +319,7 @@ def simulator_function(
     )
 
 
-class _AffinePieces:
+class AffinePieces:
     """Integrators shared by the pieces of an exact road on which the road is affine in time.
 
     The square's and the sawtooth's pieces are ``z = z_a + v (t - t_a)``: in the
@@ -334,7 +334,8 @@ class _AffinePieces:
         self.model, self.width, self.options, self.name = model, width, dict(options), name
         self.integrators: dict[tuple, ca.Function] = {}
 
-    def _integrator(self, grid: tuple[float, ...]) -> ca.Function:
+    def integrator(self, grid: tuple[float, ...]) -> ca.Function:
+        """The integrator of a piece whose outputs are at ``grid`` (local times from its start)."""
         if grid not in self.integrators:
             model, tau = self.model, ca.SX.sym("tau")
             start, rate = ca.SX.sym("road_start"), ca.SX.sym("road_rate_piece")
@@ -348,7 +349,7 @@ class _AffinePieces:
                  outputs_at: list[float]) -> Any:
         grid = tuple(np.round(np.asarray(outputs_at) - t_a, 12).tolist())
         start, rate = piece(t_a, *road_inputs.values())
-        return self._integrator(grid)(x0=state, p=ca.vertcat(p, start, rate))["xf"]
+        return self.integrator(grid)(x0=state, p=ca.vertcat(p, start, rate))["xf"]
 
 
 def _time_grid(times: Sequence[float] | np.ndarray | None, duration: float | None) -> np.ndarray:
@@ -365,8 +366,9 @@ def _time_grid(times: Sequence[float] | np.ndarray | None, duration: float | Non
 
 
 #: The simulators :func:`simulate` built last in this process, by what they are built from
-#: (:func:`_simulator_key`): building one costs 0.04 to 0.08 s, about as much as a 20 s run.
-_SIMULATORS: dict[tuple, ca.Function] = {}
+#: (:func:`_simulator_key`): a :class:`~airspring.analysis.stepwise.Stepwise` chain's
+#: integrators and functions, kept for the next run of the same.
+_SIMULATORS: dict[tuple, Any] = {}
 _SIMULATORS_SIZE = 24
 
 
@@ -388,11 +390,15 @@ def _simulator_key(model: Model, road: Any, grid: np.ndarray, options: Mapping[s
     return names, road, grid.size, digest.hexdigest(), settings, float(width)
 
 
-def _simulator(model: Model, road: Any, grid: np.ndarray, options: Mapping[str, Any], width: float) -> ca.Function:
-    """:func:`simulator_function` for :func:`simulate`, kept for the next run of the same."""
+def _simulator(model: Model, road: Any, grid: np.ndarray, options: Mapping[str, Any], width: float) -> Any:
+    """:func:`simulator_function`'s chain for :func:`simulate`, run with numbers
+    (:class:`~airspring.analysis.stepwise.Stepwise`: the same numbers without building the
+    Function's graph, 0.04 s a simulator), kept for the next run of the same."""
+    from airspring.analysis.stepwise import Stepwise
+
     return remembered(_SIMULATORS, _simulator_key(model, road, grid, options, width),
-                      lambda: simulator_function(model, road, grid, name=f"{model.name}_simulate", tolerances=options,
-                                                 eps=width, initial_state_input=True), _SIMULATORS_SIZE)
+                      lambda: Stepwise(model, road, grid, options, width, name=f"{model.name}_simulate"),
+                      _SIMULATORS_SIZE)
 
 
 def prepare_simulation(
@@ -470,14 +476,14 @@ def simulate(
             )
     options = {**DEFAULT_TOLERANCES, **(tolerances or {})}
     shape = RoadShape(road)
-    function = _simulator(model, road, grid, options, width)
+    simulator = _simulator(model, road, grid, options, width)
     try:
-        result = evaluate(function, [*p, *shape.values().values(), state])
+        result = simulator(p, list(shape.values().values()), state)
     except RuntimeError as error:
         raise SolveError(
             f"CVODES failed for {model.name} on road {road.name!r} over [{grid[0]:g}, {grid[-1]:g}] s: {error}"
         ) from error
-    _, road_z, road_v, samples, *evaluated = result
+    road_z, road_v, samples, *evaluated = result
     samples = np.ascontiguousarray(samples)
     if options.get("max_step_size") is None and shape.step_limit:
         options["max_step_size"] = shape.step_limit

@@ -171,6 +171,20 @@ class Model:
                 part.append(value)
         return [ca.horzcat(*part) for part in parts]
 
+    def outputs_of(self, x: np.ndarray, u: np.ndarray, p: np.ndarray, eps: float) -> list[np.ndarray]:
+        """:meth:`outputs_over` with numbers: every output at every column of ``x`` and ``u``,
+        one row per output, by the same map over the same blocks (the same numbers)."""
+        from airspring.numerics import evaluate
+
+        columns = x.shape[1]
+        parts: list[list[np.ndarray]] = [[] for _ in self.outputs]
+        for start in range(0, columns, OUTPUT_BLOCK):
+            width = min(OUTPUT_BLOCK, columns - start)
+            values = evaluate(self.output_map(width), [x[:, start:start + width], u[:, start:start + width], p, eps])
+            for part, value in zip(parts, values):
+                part.append(value)
+        return [np.hstack(part) for part in parts]
+
     @cached_property
     def jump_function(self) -> ca.Function:
         """``x_plus = jump(x, jump_size, p)``: the state just after a road jump."""
