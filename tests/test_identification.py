@@ -178,3 +178,31 @@ def test_the_checks_runs_are_shared_between_the_processes_once_each(article):
     assert handed == [("sine", "exact", None), ("random", "exact", None), ("sine", "smooth", None)]
     rest = [task for task in validation.check_tasks(article) if task not in there + handed]
     assert rest == [(n, "exact", "polytropic") for n in ("sine", "square", "sawtooth", "random")]
+
+
+def test_the_iteration_record_gives_the_largest_bound_violation_and_keeps_a_nan():
+    """Ipopt's iteration callback (fit.identification._Progress) takes only the objective and
+    the constraints; its inf_pr is the largest violation of lbg <= g <= ubg (0 inside), and
+    NaN where a constraint is NaN (CasADi's fmax would pass over it)."""
+    import casadi as ca
+
+    from airspring.fit.identification import _Progress
+
+    lbg, ubg = np.array([0.0, -1.0, -np.inf, 2.0]), np.array([0.0, 1.0, 3.0, np.inf])
+    progress = _Progress(5, 4, lbg, ubg, None)
+    progress.stage = "test"
+    names = ca.nlpsol_out()
+    assert [progress.get_sparsity_in(i).numel() for i in range(len(names))] == [
+        {"f": 1, "g": 4}.get(name, 0) for name in names]
+
+    def record(g: list[float]) -> dict:
+        arguments = [ca.DM() for _ in names]
+        arguments[names.index("f")], arguments[names.index("g")] = ca.DM(0.5), ca.DM(g)
+        progress.eval(arguments)
+        return progress.records[-1]
+
+    assert record([0.0, 0.5, -7.0, 2.5])["inf_pr"] == 0.0
+    assert record([-1e-3, 1.25, 3.5, 2.0])["inf_pr"] == 0.5  # 1.25 > 1 by 0.25, 3.5 > 3 by 0.5
+    assert record([0.0, 0.0, 0.0, 1.0])["inf_pr"] == 1.0  # below lbg = 2
+    assert math.isnan(record([0.0, math.nan, 0.0, 2.0])["inf_pr"])
+    assert [r["iteration"] for r in progress.records] == [0, 1, 2, 3] and progress.records[0]["objective"] == 0.5
