@@ -111,8 +111,12 @@ def test_a_redrawn_canvas_saves_the_bytes_of_a_new_figure():
 
     checks = [_check("sine", 0), _check("square", 1), _check("sawtooth", 2, size=4001), _check("random", 3, False)]
     road = RoadCanvas()
+    road.prepare(0.0, 20.0)  # its ticks made ahead, as the pipeline's helper does
+    made = [len(axis.majorTicks) for axes in road.figure.axes for axis in (axes.xaxis, axes.yaxis)]
     for check, converged in zip(checks + checks[:1], [True, False, True, True, True]):
         assert _png(road.draw(check, converged=converged)) == _png(road_figure(check, converged=converged))
+        # the draws took no tick that was not made ahead
+        assert [len(axis.majorTicks) for axes in road.figure.axes for axis in (axes.xaxis, axes.yaxis)] == made
         top, bottom = road.figure.axes
         # the limits are matplotlib's own for the data drawn, as on axes that plot it at once
         assert top.get_ylim() == _limits(top.get_lines())[1]
@@ -120,6 +124,7 @@ def test_a_redrawn_canvas_saves_the_bytes_of_a_new_figure():
         assert top.get_xlim() == _limits(top.get_lines() + bottom.get_lines())[0] == (-1.0, 21.0)
         assert top.get_lines()[1].get_data()[1].max() == pytest.approx(check.target.max() * 1e3, rel=1e-15)
     overview = OverviewCanvas(3)
+    overview.prepare(0.0, 20.0)
     for roads, converged in [(checks[:3], False), (checks[1:], True), (checks[:3], True)]:
         assert _png(overview.draw(roads, converged=converged)) == _png(overview_figure(roads, converged=converged))
     with pytest.raises(ValueError, match="this overview has 3 columns; got 4 roads"):

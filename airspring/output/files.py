@@ -130,10 +130,11 @@ def _canvas(key: Any) -> Any:
 
 
 def prepare_figures(problem: Any) -> None:
-    """Make the canvases :func:`write_figures` will draw the problem's figures on (0.05 s): the
-    pipeline's helper does it while Ipopt solves."""
-    _canvas("road")
-    _canvas(len(problem.roads) + len(problem.checks))
+    """Make the canvases :func:`write_figures` will draw the problem's figures on, and their
+    ticks (0.05 s and 0.07 s; plots.RoadCanvas.prepare): the pipeline's helper does it while
+    Ipopt solves."""
+    for key in ("road", len(problem.roads) + len(problem.checks)):
+        _canvas(key).prepare(0.0, float(problem.horizon))
 
 
 def write_figures(folder: Path, checks: Sequence[RoadValidation], converged: bool) -> None:

@@ -65,6 +65,16 @@ class _RoadAxes:
         bottom.set_xlabel("time (s)")
         bottom.grid(alpha=0.3)
 
+    def make_ticks(self, start: float, end: float) -> None:
+        """Make ahead the ticks a draw of a run over ``[start, end]`` s will take (module notes of
+        :class:`RoadCanvas`): the time axis' from its locator on that span with the margins,
+        the displacements' and errors' as many as their locator may give (at most 9 bins, one
+        tick beyond each end). Making a tick costs about 0.5 ms (three lines, two labels)."""
+        margin = self.top.margins()[0] * (end - start)
+        for axes in (self.top, self.bottom):
+            axes.xaxis.get_major_ticks(len(axes.xaxis.get_major_locator().tick_values(start - margin, end + margin)))
+            axes.yaxis.get_major_ticks(min(axes.yaxis.get_tick_space(), 9) + 2)
+
     def show(self, check: RoadValidation) -> None:
         air = check.air
         self.road.set_data(*envelope(air.time, air.road_displacement * 1e3))
@@ -82,7 +92,11 @@ class RoadCanvas:
     picture. The figure, its axes, ticks and legend are made once; a writer that saves road
     after road (:func:`airspring.output.files.write_figures`) saves 0.1 s of 0.4 s for four
     roads, and the files are byte for byte those of new figures (tests/test_plots.py). Every
-    draw is on the same figure, so a notebook that shows several wants :func:`road_figure`."""
+    draw is on the same figure, so a notebook that shows several wants :func:`road_figure`.
+
+    Matplotlib makes an axis' ticks when a draw first needs them, 160 of them (0.07 s) in the
+    five figures of the article's case; :meth:`prepare` makes them ahead (the pipeline's helper
+    does it while Ipopt solves), with the same result: a tick is made as the later ones would be."""
 
     def __init__(self) -> None:
         self.figure = Figure(figsize=(9, 5.5))
@@ -90,6 +104,10 @@ class RoadCanvas:
         self.figure.subplots_adjust(left=0.09, right=0.98, top=0.88, bottom=0.09, hspace=0.08)
         top, bottom = self.figure.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
         self.axes = _RoadAxes(top, bottom)
+
+    def prepare(self, start: float, end: float) -> None:
+        """Make the ticks of a run over ``[start, end]`` s ahead (class notes)."""
+        self.axes.make_ticks(start, end)
 
     def draw(self, check: RoadValidation, *, converged: bool = True) -> Figure:
         self.axes.show(check)
@@ -111,6 +129,11 @@ class OverviewCanvas:
         grid = self.figure.subplots(2, columns, sharex=True, squeeze=False, gridspec_kw={"height_ratios": [2, 1]})
         self.axes = [_RoadAxes(grid[0, column], grid[1, column]) for column in range(columns)]
         self.warning = self.figure.suptitle("NOT CONVERGED", color="red", visible=False)
+
+    def prepare(self, start: float, end: float) -> None:
+        """Make the ticks of runs over ``[start, end]`` s ahead (:class:`RoadCanvas`)."""
+        for axes in self.axes:
+            axes.make_ticks(start, end)
 
     def draw(self, checks: Sequence[RoadValidation], *, converged: bool = True) -> Figure:
         if len(checks) != self.columns:
