@@ -275,8 +275,8 @@ def run(
     full horizon's NLP; while Ipopt solves that (one core), the helper simulates
     the passive car for the integrator check (with ``write``, it also makes the
     figures' canvases and builds the simulators of its runs after the solve).
-    Then, with ``write``, the helper makes the identified car's runs on the
-    roads with jumps and draws the figures, while this process makes those on
+    Then, with ``write``, the helper makes half of the identified car's runs and
+    draws the figures (its roads' first), while this process makes those on
     the other roads (handing the exact ones over to the figures), the other
     air-spring model's runs and the CSVs (:func:`~airspring.analysis.validation.helper_tasks`);
     without it, the check's runs are shared between the two.
@@ -388,14 +388,15 @@ def _run(problem: Problem, options: RunOptions, folder: Path | None, printer: Ca
     clock = time.perf_counter()
     drawn = elsewhere = made = None
     if helper is not None and folder is not None:
-        # the helper makes the identified car's runs on the roads with jumps and then draws the
-        # figures from their exact runs and from those of the other roads, made here first and
-        # handed over; then this process makes the other air-spring model's runs (about as long
-        # in all: validation.helper_tasks, docs/performance.md)
+        # the helper makes half of the identified car's runs and draws their roads' figures, then
+        # the others' from the exact runs made here first and handed over, and the overview;
+        # then this process makes the other air-spring model's runs (about as long in all:
+        # validation.helper_tasks, docs/performance.md)
         from airspring.analysis.validation import air_runs, handed_tasks, helper_tasks
         from airspring.output.files import figures_of_kept_runs, kept_exact_runs
 
         exact = helper.submit(kept_exact_runs, result)
+        helper.submit(figures_of_kept_runs, Path(folder), result, ahead=True)  # its roads' figures, right after
         try:
             made = air_runs(result, handed_tasks(problem))
         except Exception:  # unforeseen: the check below makes them again and says what failed

@@ -739,3 +739,53 @@ def test_export_removes_the_partial_files_a_killed_export_left(tmp_path):
     export(None, out, simulators=False, c_code=False, identification_horizon=0.0)
     assert not list(out.glob("*.partial"))
     assert (out / "manifest.json").is_file()
+
+
+@pytest.mark.slow
+def test_figures_drawn_ahead_and_after_are_those_drawn_at_once(tmp_path, monkeypatch):
+    """The helper draws its own roads' figures right after their runs (``ahead``), the others and
+    the overview once the other process hands its runs over: the files are byte for byte those
+    drawn at once. If drawing ahead fails, the second call draws every figure."""
+    import airspring.output.files as files
+    from airspring.analysis.validation import air_runs, exact_checks, handed_tasks, helper_tasks
+    from airspring.fit.identification import identify
+    from airspring.problem.loader import load_problem
+
+    path = tmp_path / "p.toml"
+    path.write_text(SHORT + RANDOM_CHECK)
+    problem = load_problem(path)
+    result = identify(problem)
+    own = {task[0] for task in helper_tasks(problem)}
+    assert own and own != {"sine", "square", "random"}  # each process draws some
+    handed = {task[0]: run for task, run in air_runs(result, handed_tasks(problem)).items() if task[1] == "exact"}
+    at_once = tmp_path / "at_once"
+    at_once.mkdir()
+    runs = {**{task[0]: run for task, run in files.kept_exact_runs(result).items() if task[1] == "exact"}, **handed}
+    files.write_figures(at_once, exact_checks(result, runs), result.success)
+    names = sorted(p.name for p in at_once.iterdir())
+    assert names == ["overview.png", "random.png", "sine.png", "square.png"]
+
+    def split(folder: Path) -> list[str]:
+        folder.mkdir()
+        files.kept_exact_runs(result)
+        assert files.figures_of_kept_runs(folder, result, ahead=True) is None
+        drawn = sorted(p.name for p in folder.iterdir())
+        assert files.figures_of_kept_runs(folder, result, handed) is None
+        assert sorted(p.name for p in folder.iterdir()) == names
+        for name in names:
+            assert (folder / name).read_bytes() == (at_once / name).read_bytes(), name
+        return drawn
+
+    assert split(tmp_path / "split") == sorted(f"{name}.png" for name in own)
+    real = files.write_road_figures
+    calls = []
+
+    def failing_first(*arguments):
+        calls.append(arguments[1])
+        if len(calls) == 1:
+            raise OSError("disk full")
+        return real(*arguments)
+
+    monkeypatch.setattr(files, "write_road_figures", failing_first)
+    assert split(tmp_path / "failed_ahead") == []
+    assert len(calls) == 2 and [check.name for check in calls[1]] == ["sine", "square", "random"]

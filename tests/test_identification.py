@@ -168,14 +168,17 @@ def test_the_check_makes_the_exact_and_the_smooth_run_together_and_apart_if_that
 
 
 def test_the_checks_runs_are_shared_between_the_processes_once_each(article):
-    """The pipeline's helper makes the identified car's runs on the roads with jumps, the main
-    process those on the other roads first (handed to the helper's figures), then the other
-    air-spring model's: every run of the check once."""
+    """The pipeline's helper makes every other of the identified car's integrations, longest
+    first (the square's pair, the sine's), the main process the others first (the sawtooth's
+    pair, the random road's run: handed to the helper's figures), then the other air-spring
+    model's: every run of the check once, each pair in one process."""
     from airspring.analysis import validation
 
     there, handed = validation.helper_tasks(article), validation.handed_tasks(article)
-    assert there == [(n, s, None) for s in ("exact", "smooth") for n in ("square", "sawtooth")]
-    assert handed == [("sine", "exact", None), ("random", "exact", None), ("sine", "smooth", None)]
+    assert there == [("square", "exact", None), ("square", "smooth", None), ("sine", "exact", None),
+                     ("sine", "smooth", None)]
+    assert handed == [("sawtooth", "exact", None), ("random", "exact", None), ("sawtooth", "smooth", None)]
+    assert validation.run_groups(article, handed) == [(handed[0], handed[2]), (handed[1],)]
     rest = [task for task in validation.check_tasks(article) if task not in there + handed]
     assert rest == [(n, "exact", "polytropic") for n in ("sine", "square", "sawtooth", "random")]
 

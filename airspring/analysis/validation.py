@@ -21,7 +21,7 @@ confirmed.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -196,19 +196,24 @@ def exact_tasks(problem: Any) -> list[Task]:
 
 def helper_tasks(problem: Any) -> list[Task]:
     """The runs of :func:`check_tasks` the pipeline's helper makes after the solve: the identified
-    car's on the fitted roads with jumps (the longer runs: 0.09 s against 0.04 s for the sine
-    road), exact and smooth made together (:func:`run_groups`), whose simulators it builds while
-    Ipopt solves; it draws the figures from the exact ones. The main process makes the rest,
-    :func:`handed_tasks` first."""
+    car's runs, in their integrations (:func:`run_groups`: exact and smooth together), dealt out
+    longest first, the first, third, ... to the helper; the main process makes the others
+    (:func:`handed_tasks`). Longest first: the fitted roads with jumps (on the article's case
+    0.1 s a pair), then the other fitted roads (the sine's pair: 0.05 s), then the check roads
+    (an exact run each: the random road's 0.08 s). So the helper makes the square's and the
+    sine's runs, the main process the sawtooth's and the random road's, about 0.2 s each; the
+    helper draws the figures of its roads while the other process makes its share."""
     jumps = {case.name for case in problem.roads if case.road.jumps(0.0, problem.horizon)}
-    return [task for task in check_tasks(problem) if task[2] is None and task[0] in jumps]
+    fitted = {case.name for case in problem.roads}
+    groups = run_groups(problem, [task for task in check_tasks(problem) if task[2] is None])
+    longest_first = sorted(groups, key=lambda group: (group[0][0] not in jumps, group[0][0] not in fitted))
+    return [task for group in longest_first[0::2] for task in group]
 
 
 def handed_tasks(problem: Any) -> list[Task]:
-    """The identified car's other runs (the fitted roads without jumps, the check roads): the
-    pipeline's main process makes them first and hands the exact ones to the helper's figures,
-    so that both processes make about half of the runs the figures wait for (on the article's
-    case the helper's share after the solve was otherwise the longer one by 0.2 s)."""
+    """The identified car's runs the helper does not make (:func:`helper_tasks`): the pipeline's
+    main process makes them first and hands the exact ones to the helper's figures, so that
+    both processes make about half of the runs the figures wait for."""
     there = set(helper_tasks(problem))
     return [task for task in check_tasks(problem) if task[2] is None and task not in there]
 
@@ -258,17 +263,19 @@ def air_runs(result: IdentificationResult, tasks: Sequence[Task]) -> dict[Task, 
 
 
 def exact_checks(result: IdentificationResult, runs: Mapping[str, Any],
-                 references: Mapping[str, Any] | None = None) -> tuple[RoadValidation, ...]:
+                 references: Mapping[str, Any] | None = None, *,
+                 names: Collection[str] | None = None) -> tuple[RoadValidation, ...]:
     """:func:`validate_result`'s checks from the exact runs alone (by road: :func:`air_runs` of
     :func:`exact_tasks`): every field but ``resimulated``, ``ride`` and ``smoothing_effect``
-    (None here), which need the other runs. What the figures are drawn from."""
+    (None here), which need the other runs. What the figures are drawn from. With ``names``,
+    only those roads' (in the problem's order)."""
     problem = result.problem
     references = reference_simulations(problem) if references is None else references
     times = sample_grid(problem.horizon, problem.validation.sample_step)
     fits = {fit.name: fit for fit in result.roads}
     return tuple(_check(problem, times, name, fits.get(name), measured, runs[name],
                         references.get(name) if measured is None else None, None)
-                 for name, _, measured in _roads(problem))
+                 for name, _, measured in _roads(problem) if names is None or name in names)
 
 
 def _final_eps(result: IdentificationResult) -> float:

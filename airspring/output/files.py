@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import csv
 import io
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -137,20 +137,30 @@ def prepare_figures(problem: Any) -> None:
         _canvas(key).prepare(0.0, float(problem.horizon))
 
 
-def write_figures(folder: Path, checks: Sequence[RoadValidation], converged: bool) -> None:
-    """One figure per road the integrator checked, and the overview of those (PNG, written atomically)."""
-    from airspring.output.plots import save_figure
-
+def write_figures(folder: Path, checks: Sequence[RoadValidation], converged: bool, *,
+                  drawn_before: Collection[str] = ()) -> None:
+    """One figure per road the integrator checked, and the overview of those (PNG, written
+    atomically); the roads ``drawn_before`` (by name) already have theirs."""
+    write_road_figures(folder, [check for check in checks if check.name not in drawn_before], converged)
     drawn = [check for check in checks if check.failure is None]
-    for check in checks:
-        if check.failure is not None:
-            output_path(folder, f"{check.name}.png").unlink(missing_ok=True)
-    for check in drawn:
-        save_figure(_canvas("road").draw(check, converged=converged), output_path(folder, f"{check.name}.png"))
     if drawn:
+        from airspring.output.plots import save_figure
+
         save_figure(_canvas(len(drawn)).draw(drawn, converged=converged), output_path(folder, OVERVIEW_NAME))
     else:
         output_path(folder, OVERVIEW_NAME).unlink(missing_ok=True)
+
+
+def write_road_figures(folder: Path, checks: Sequence[RoadValidation], converged: bool) -> None:
+    """The figure of each road of ``checks`` (removed where the integrator could not check it)."""
+    from airspring.output.plots import save_figure
+
+    for check in checks:
+        path = output_path(folder, f"{check.name}.png")
+        if check.failure is not None:
+            path.unlink(missing_ok=True)
+        else:
+            save_figure(_canvas("road").draw(check, converged=converged), path)
 
 
 #: The exact runs :func:`kept_exact_runs` made last in this process, for :func:`figures_of_kept_runs`.
@@ -174,23 +184,42 @@ def kept_exact_runs(result: IdentificationResult) -> dict[tuple, Any]:
     return runs
 
 
-def figures_of_kept_runs(folder: Path, result: IdentificationResult,
-                         handed: Mapping[str, Any] | None = None) -> Exception | None:
+#: The roads :func:`figures_of_kept_runs` drew ahead in this process, by result.
+_AHEAD: dict[tuple, tuple[str, ...]] = {}
+
+
+def figures_of_kept_runs(folder: Path, result: IdentificationResult, handed: Mapping[str, Any] | None = None, *,
+                         ahead: bool = False) -> Exception | None:
     """For a helper process: the figures, drawn from the exact runs :func:`kept_exact_runs` made
     and those ``handed`` over (by road; made by the other process), while the other process
     makes the check's other runs and writes the CSVs. Runs this process does not hold are made
     here. Returns the exception that stopped them, or None.
+
+    With ``ahead`` only the figures of the roads this process made are drawn (right after
+    their runs, while the other process makes its share), and nothing is returned; the next
+    call draws the others and the overview (and all of them if drawing ahead failed).
 
     A road whose exact run worked gets its figure even if its smooth run failed."""
     from airspring.analysis.validation import air_runs, exact_checks, exact_tasks
 
     for name in output_names(result.problem):  # every name is checked before anything is written
         output_path(folder, name)
-    runs = {**_KEPT.pop(_result_key(result), {}), **(handed or {})}
+    key = _result_key(result)
+    if ahead:
+        kept = _KEPT.get(key, {})
+        _AHEAD.clear()
+        try:
+            write_road_figures(folder, exact_checks(result, kept, names=kept), result.success)
+        except Exception:  # drawn again with the others (the next call says what stops them)
+            return None
+        _AHEAD[key] = tuple(kept)
+        return None
+    drawn_before = _AHEAD.pop(key, ())
+    runs = {**_KEPT.pop(key, {}), **(handed or {})}
     missing = [task for task in exact_tasks(result.problem) if task[0] not in runs]
     runs.update({task[0]: run for task, run in air_runs(result, missing).items()})
     try:
-        write_figures(folder, exact_checks(result, runs), result.success)
+        write_figures(folder, exact_checks(result, runs), result.success, drawn_before=drawn_before)
     except Exception as error:
         return error
     return None
