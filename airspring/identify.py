@@ -32,6 +32,8 @@ class _CallableModule(types.ModuleType):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from airspring.cli.guard import end_process
+
+    end_process(main())
 else:
     sys.modules[__name__].__class__ = _CallableModule

@@ -24,12 +24,11 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from collections.abc import Sequence
 from datetime import datetime
 from pathlib import Path
 
-from airspring.cli.guard import Guard, guarded, output_folder
+from airspring.cli.guard import TEARDOWN_SKIPPABLE, Guard, end_process, guarded, output_folder
 from airspring.errors import AirspringError
 
 __all__ = ["main"]
@@ -249,8 +248,11 @@ def _main(arguments: argparse.Namespace, guard: Guard) -> int:
     print(f"outputs: {folder}")
     if report.failures:
         guard.say("; ".join(report.failures) + f" (the fit is written to {folder})")
+    # a single start: its files are written and its helper is done (a multistart's workers,
+    # on a scheduler perhaps, are left to the ordinary exit)
+    TEARDOWN_SKIPPABLE["value"] = report.multistart is None
     return report.exit_code
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    end_process(main())
