@@ -269,7 +269,6 @@ def simulator_function(
     road_inputs = {n: ca.MX.sym(n) for n in shape.names}
     p = ca.vertcat(*parameters.values())
     p_all = ca.vertcat(p, *road_inputs.values())
-    p_symbols = ca.vertcat(model.p, *shape.symbols.values())
     t = ca.SX.sym("t")
 
     if initial_state_input:
@@ -280,20 +279,14 @@ def simulator_function(
         state = ca.vertcat(*[height if n in ("body_displacement", "wheel_displacement") else ca.MX(0) for n in model.states])
     jump_sizes = shape.jumps(road_inputs, grid[0], grid[-1])
     blocks = [state]
-    affine = AffinePieces(model, width, options, name)
-    for index, (t_a, t_b, k) in enumerate(shape.pieces(grid[0], grid[-1])):
-        inside = np.nonzero((grid > t_a) & (grid <= t_b))[0]
-        outputs_at = grid[inside].tolist()
-        if not outputs_at or outputs_at[-1] < t_b:
-            outputs_at.append(t_b)
-        z, v = shape.piece(t, k)
-        if shape.road is not None and not shape.sine and not ca.depends_on(v, t):
-            values = affine(state, p, ca.Function("piece", [t, *shape.symbols.values()], [z, v]), road_inputs, t_a, outputs_at)
+    for piece in chain_pieces(model, shape, grid, t, width, options, name):
+        t_b, inside = piece.t_b, piece.inside
+        if piece.affine:
+            start, rate = ca.Function("piece", [t, *shape.symbols.values()], [piece.z, piece.v])(piece.t_a,
+                                                                                                *road_inputs.values())
+            values = piece.integrator(x0=state, p=ca.vertcat(p, start, rate))["xf"]
         else:
-            ode = model.rhs_eps(model.x, ca.vertcat(z, v), model.p, width)
-            dae = {"x": model.x, "p": p_symbols, "t": t, "ode": ode}
-            integrator = ca.integrator(f"{name}_piece_{index}", "cvodes", dae, t_a, outputs_at, options)
-            values = integrator(x0=state, p=p_all)["xf"]
+            values = piece.integrator(x0=state, p=p_all)["xf"]
         state = values[:, -1]
         if t_b in jump_sizes:
             state = model.jump_function(state, jump_sizes[t_b], p)
@@ -335,7 +328,8 @@ class AffinePieces:
         self.integrators: dict[tuple, ca.Function] = {}
 
     def integrator(self, grid: tuple[float, ...]) -> ca.Function:
-        """The integrator of a piece whose outputs are at ``grid`` (local times from its start)."""
+        """The integrator of a piece whose outputs are at ``grid`` (local times from its start):
+        parameters the model's, then the road's value at the start and its rate."""
         if grid not in self.integrators:
             model, tau = self.model, ca.SX.sym("tau")
             start, rate = ca.SX.sym("road_start"), ca.SX.sym("road_rate_piece")
@@ -345,11 +339,46 @@ class AffinePieces:
             self.integrators[grid] = ca.integrator(label, "cvodes", dae, 0.0, list(grid), self.options)
         return self.integrators[grid]
 
-    def __call__(self, state: Any, p: Any, piece: ca.Function, road_inputs: Mapping[str, Any], t_a: float,
-                 outputs_at: list[float]) -> Any:
-        grid = tuple(np.round(np.asarray(outputs_at) - t_a, 12).tolist())
-        start, rate = piece(t_a, *road_inputs.values())
-        return self.integrator(grid)(x0=state, p=ca.vertcat(p, start, rate))["xf"]
+
+@dataclass(frozen=True, eq=False)
+class Piece:
+    """One smooth stretch of a simulator's chain (:func:`chain_pieces`): from ``t_a`` to ``t_b``,
+    the grid indices it ends at (``inside``), the road's expressions ``z`` and ``v`` in the
+    time symbol, and the CVODES integrator that crosses it. An ``affine`` piece's integrator is
+    shared (:class:`AffinePieces`: its parameters are the model's, the road's value at ``t_a``
+    and its rate); another's takes the model's parameters and the road's inputs."""
+
+    t_a: float
+    t_b: float
+    inside: np.ndarray
+    z: Any
+    v: Any
+    integrator: ca.Function
+    affine: bool
+
+
+def chain_pieces(model: Model, shape: RoadShape, grid: np.ndarray, t: Any, width: float, options: Mapping[str, Any],
+                 name: str) -> list[Piece]:
+    """The pieces :func:`simulator_function` chains into a Function and
+    :class:`~airspring.analysis.stepwise.Stepwise` runs with numbers: the road's smooth stretches
+    between its jumps, each with the integrator over its output times (``t_b`` the last)."""
+    affine_pieces = AffinePieces(model, width, options, name)
+    pieces = []
+    for index, (t_a, t_b, k) in enumerate(shape.pieces(grid[0], grid[-1])):
+        inside = np.nonzero((grid > t_a) & (grid <= t_b))[0]
+        outputs_at = grid[inside].tolist()
+        if not outputs_at or outputs_at[-1] < t_b:
+            outputs_at.append(t_b)
+        z, v = shape.piece(t, k)
+        affine = shape.road is not None and not shape.sine and not ca.depends_on(v, t)
+        if affine:
+            integrator = affine_pieces.integrator(tuple(np.round(np.asarray(outputs_at) - t_a, 12).tolist()))
+        else:
+            ode = model.rhs_eps(model.x, ca.vertcat(z, v), model.p, width)
+            dae = {"x": model.x, "p": ca.vertcat(model.p, *shape.symbols.values()), "t": t, "ode": ode}
+            integrator = ca.integrator(f"{name}_piece_{index}", "cvodes", dae, t_a, outputs_at, options)
+        pieces.append(Piece(t_a, t_b, inside, z, v, integrator, affine))
+    return pieces
 
 
 def _time_grid(times: Sequence[float] | np.ndarray | None, duration: float | None) -> np.ndarray:

@@ -39,7 +39,7 @@ class Stepwise:
 
     def __init__(self, model: Any, road: Any, grid: np.ndarray, options: Mapping[str, Any], width: float,
                  name: str) -> None:
-        from airspring.analysis.simulation import AffinePieces, RoadShape
+        from airspring.analysis.simulation import RoadShape, chain_pieces
 
         grid = np.asarray(grid, dtype=float)
         shape = RoadShape(road)
@@ -50,26 +50,14 @@ class Stepwise:
         self.model, self.shape, self.grid, self.width = model, shape, grid, float(width)
         t = ca.SX.sym("t")
         symbols = list(shape.symbols.values())
-        affine = AffinePieces(model, self.width, options, name)
         #: per piece: its integrator, its row among the affine pieces' starts (None: the road
         #: is an input of the integrator), the grid indices it ends at and its end time
         self.steps: list[tuple[ca.Function, int | None, np.ndarray, float]] = []
         starts: list[tuple[float, Any]] = []
-        for index, (t_a, t_b, k) in enumerate(shape.pieces(grid[0], grid[-1])):
-            inside = np.nonzero((grid > t_a) & (grid <= t_b))[0]
-            outputs_at = grid[inside].tolist()
-            if not outputs_at or outputs_at[-1] < t_b:
-                outputs_at.append(t_b)
-            z, v = shape.piece(t, k)
-            if shape.road is not None and not shape.sine and not ca.depends_on(v, t):
-                integrator = affine.integrator(tuple(np.round(np.asarray(outputs_at) - t_a, 12).tolist()))
-                self.steps.append((integrator, len(starts), inside, t_b))
-                starts.append((t_a, ca.vertcat(z, v)))
-            else:
-                ode = model.rhs_eps(model.x, ca.vertcat(z, v), model.p, self.width)
-                dae = {"x": model.x, "p": ca.vertcat(model.p, *symbols), "t": t, "ode": ode}
-                integrator = ca.integrator(f"{name}_piece_{index}", "cvodes", dae, t_a, outputs_at, options)
-                self.steps.append((integrator, None, inside, t_b))
+        for piece in chain_pieces(model, shape, grid, t, self.width, options, name):
+            self.steps.append((piece.integrator, len(starts) if piece.affine else None, piece.inside, piece.t_b))
+            if piece.affine:
+                starts.append((piece.t_a, ca.vertcat(piece.z, piece.v)))
         # the affine pieces' road value and rate at their starts, all in one call: piece j's
         # expression in its own time symbol (the simulator evaluates each piece's at its start)
         times = ca.SX.sym("t_a", len(starts))
