@@ -504,8 +504,8 @@ def simulate(
                 f"initial_state must have {model.n_states} entries ({', '.join(model.states)}); got {state.size}"
             )
     options = {**DEFAULT_TOLERANCES, **(tolerances or {})}
-    shape = RoadShape(road)
     simulator = _simulator(model, road, grid, options, width)
+    shape = simulator.shape
     try:
         result = simulator(p, list(shape.values().values()), state)
     except RuntimeError as error:
