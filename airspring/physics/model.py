@@ -162,28 +162,27 @@ class Model:
         Making the first map of a Function costs about 1 µs a column whatever the Function
         (0.03 s at 20,001), so a long grid mapped at once cost 0.03 s per car; in blocks a
         simulator's outputs cost 0.008 s to build and evaluate as fast (the same numbers)."""
-        columns = int(x.shape[1])
-        parts: list[list[Any]] = [[] for _ in self.outputs]
-        for start in range(0, columns, OUTPUT_BLOCK):
-            width = min(OUTPUT_BLOCK, columns - start)
-            values = self.output_map(width)(x[:, start:start + width], u[:, start:start + width], p, eps)
-            for part, value in zip(parts, values if isinstance(values, (list, tuple)) else [values]):
-                part.append(value)
-        return [ca.horzcat(*part) for part in parts]
+        return self._in_blocks(x, u, p, eps, lambda function, arguments: function(*arguments),
+                               lambda part: ca.horzcat(*part))
 
     def outputs_of(self, x: np.ndarray, u: np.ndarray, p: np.ndarray, eps: float) -> list[np.ndarray]:
         """:meth:`outputs_over` with numbers: every output at every column of ``x`` and ``u``,
         one row per output, by the same map over the same blocks (the same numbers)."""
         from airspring.numerics import evaluate
 
-        columns = x.shape[1]
-        parts: list[list[np.ndarray]] = [[] for _ in self.outputs]
+        return self._in_blocks(x, u, p, eps, evaluate, np.hstack)
+
+    def _in_blocks(self, x: Any, u: Any, p: Any, eps: Any, call: Any, join: Any) -> list[Any]:
+        """The outputs over blocks of :data:`OUTPUT_BLOCK` columns: ``call(map, arguments)`` on
+        each block, each output's blocks joined by ``join``."""
+        columns = int(x.shape[1])
+        parts: list[list[Any]] = [[] for _ in self.outputs]
         for start in range(0, columns, OUTPUT_BLOCK):
             width = min(OUTPUT_BLOCK, columns - start)
-            values = evaluate(self.output_map(width), [x[:, start:start + width], u[:, start:start + width], p, eps])
-            for part, value in zip(parts, values):
+            values = call(self.output_map(width), [x[:, start:start + width], u[:, start:start + width], p, eps])
+            for part, value in zip(parts, values if isinstance(values, (list, tuple)) else [values]):
                 part.append(value)
-        return [np.hstack(part) for part in parts]
+        return [join(part) for part in parts]
 
     @cached_property
     def jump_function(self) -> ca.Function:
