@@ -39,7 +39,8 @@ from airspring.physics.full_car import build_full_car
 from airspring.physics.model import Model
 from airspring.problem.loader import load_problem
 
-__all__ = ["identify_full_car", "FullCarResult", "CarRoadFit", "full_car_models", "seed_designs", "quarter_car_seed"]
+__all__ = ["identify_full_car", "FullCarResult", "CarRoadFit", "full_car_models", "seed_designs", "loaded_starts",
+           "quarter_car_seed"]
 
 #: The full car's result is the one result type; its roads are segment fits (heave, pitch, roll).
 FullCarResult = FitResult
@@ -57,38 +58,60 @@ def full_car_models(problem: FullCarProblem, *, parametrisation: str = "design")
     passive = build_full_car(problem.vehicle, smoothing="exact")
     air = build_full_car(problem.vehicle, front=problem.springs["front"], rear=problem.springs["rear"],
                          constants=problem.constants, smoothing="smooth", eps=problem.eps_schedule[-1],
-                         parametrisation=parametrisation)
+                         parametrisation=parametrisation, symmetric=problem.symmetric)
     return passive, air
 
 
 def seed_designs(problem: FullCarProblem, seed: Any) -> dict[str, dict[str, float]]:
-    """The start per air axle: the problem's own (``seed`` None), a quarter-car design for every
-    air axle (a mapping of the six design parameters, or a quarter-car result), or
-    ``{"front": design, "rear": design}``. Each must lie in its axle's box."""
+    """The start per design position: the problem's own (``seed`` None), one design for every
+    position (a mapping of the element's design parameters, or a quarter-car result), a design
+    per axle (``{"front": ..., "rear": ...}``; with four corner designs each corner takes its
+    axle's), or a design per corner. Each must lie in its position's box."""
     if seed is None:
         return problem.initial_designs
     if hasattr(seed, "design") and isinstance(seed.design, Mapping) and not isinstance(seed, Mapping):
         seed = seed.design
     if not isinstance(seed, Mapping):
-        raise ProblemError("seed must be None, a design (a mapping of its design parameters), a design per axle or a "
-                           f"quarter-car result; got {type(seed).__name__}")
-    per_axle = {a: seed[a] for a in problem.air_axles if a in seed} if any(a in seed for a in ("front", "rear")) \
-        else {a: seed for a in problem.air_axles}
+        raise ProblemError("seed must be None, a design (a mapping of its design parameters), a design per axle or "
+                           f"corner, or a quarter-car result; got {type(seed).__name__}")
+    places = (*problem.positions, *problem.air_axles)
+    if any(p in seed for p in places):
+        per_position = {p: seed.get(p, seed.get(p.split("_")[0])) for p in problem.positions}
+    else:
+        per_position = dict.fromkeys(problem.positions, seed)
     result = {}
-    for axle in problem.air_axles:
-        if axle not in per_axle:
-            raise ProblemError(f"seed has no design for the {axle} axle; give {{'front': ..., 'rear': ...}} or one design")
-        design, space = per_axle[axle], problem.designs[axle]
+    for position in problem.positions:
+        where = position.replace("_", " ") + (" axle" if problem.symmetric else " corner")
+        design, space = per_position[position], problem.designs[position]
+        if design is None:
+            raise ProblemError(f"seed has no design for the {where}; give one design, one per axle "
+                               f"({', '.join(problem.air_axles)}) or one per design position "
+                               f"({', '.join(problem.positions)})")
         missing = [n for n in space.names if n not in design]
         if missing:
-            raise ProblemError(f"seed of the {axle} axle is missing {', '.join(missing)}")
+            raise ProblemError(f"seed of the {where} is missing {', '.join(missing)}")
         for name in space.names:
             value = float(design[name])
             low, high = space.lower[name], space.upper[name]
             if not (math.isfinite(value) and low <= value <= high):
-                raise ProblemError(f"seed {name} of the {axle} axle must be within [{low:g}, {high:g}] "
-                                   f"(design.{axle}.{name} in {problem.source}); got {value!r}")
-        result[axle] = {n: float(design[n]) for n in space.names}
+                raise ProblemError(f"seed {name} of the {where} must be within [{low:g}, {high:g}] "
+                                   f"(design.{position.split('_')[0]}.{name} in {problem.source}); got {value!r}")
+        result[position] = {n: float(design[n]) for n in space.names}
+    return result
+
+
+def loaded_starts(problem: FullCarProblem, designs: Mapping[str, Mapping[str, float]]) -> dict[str, dict[str, float]]:
+    """Each position's start moved, within its box, onto its corner's static load
+    (:meth:`~airspring.physics.springs.base.AirSpring.carrying_design`: for a bag the pressure that
+    carries the corner); an element that cannot be moved keeps its start, and Ipopt meets the
+    condition from there."""
+    result = {}
+    for position, design in designs.items():
+        spring, space = problem.spring_at(position), problem.designs[position]
+        try:
+            result[position] = spring.carrying_design(design, problem.position_mass(position), space.lower, space.upper)
+        except NotImplementedError:
+            result[position] = dict(design)
     return result
 
 
@@ -134,6 +157,8 @@ def identify_full_car(problem: FullCarProblem, seed: Any = None, *,
         clock["seed"] = quarter["seconds"]
     tick = time.perf_counter()
     initial = seed_designs(problem, seed)
+    if problem.static_load:
+        initial = loaded_starts(problem, initial)
     cars = full_car_models(problem, parametrisation=parametrisation)
     clock["build"] += time.perf_counter() - tick
 

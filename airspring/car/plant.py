@@ -23,7 +23,7 @@ article's roads (docs/full_car.md).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import casadi as ca
@@ -33,10 +33,11 @@ from airspring.car.mesh import car_mesh
 from airspring.car.problem import OUTPUTS, FullCarProblem
 from airspring.car.simulate import static_equilibrium
 from airspring.fit.collocation import Mesh, march, road_inputs
-from airspring.fit.plant import Plant, Segment, Term
+from airspring.fit.plant import Constraint, Plant, Segment, Term
 from airspring.fit.transcription import gram_mean_square
 from airspring.physics.full_car import full_car_parameters
 from airspring.physics.model import Model
+from airspring.physics.springs.base import carried_load_residual
 
 __all__ = ["FullCarPlant", "car_inputs", "start_inputs", "passive_parameters", "air_parameters",
            "NOT_EXCITED"]
@@ -79,10 +80,10 @@ def passive_parameters(problem: FullCarProblem) -> dict[str, float]:
 
 def air_parameters(problem: FullCarProblem, designs: Mapping[str, Mapping[str, float]], *,
                    parametrisation: str = "design") -> dict[str, float]:
-    """The air car's parameters at ``designs`` (an element's own parameters, GENSYS's coefficients,
-    with ``parametrisation="coefficients"``)."""
+    """The air car's parameters at ``designs`` (one per design position; an element's own parameters,
+    GENSYS's coefficients, with ``parametrisation="coefficients"``)."""
     return full_car_parameters(problem.vehicle, front=problem.springs["front"], rear=problem.springs["rear"],
-                               designs=designs, parametrisation=parametrisation)
+                               designs=designs, parametrisation=parametrisation, symmetric=problem.symmetric)
 
 
 def _rest(model: Model, parameters: np.ndarray, inputs: np.ndarray) -> np.ndarray:
@@ -103,60 +104,61 @@ class FullCarPlant(Plant):
         self.passive_model, self.model = passive_model, air_model
         self.horizon = float(problem.horizon)
         self.design_names = problem.design_names
-        springs = problem.springs
-        self.springs = {axle: springs[axle] for axle in problem.air_axles}
+        #: the element of each design position (an air axle, or an air corner with four corner designs)
+        self.springs = {position: problem.spring_at(position) for position in problem.positions}
         coefficients = air_model.settings.get("parametrisation") == "coefficients"
-        #: the axles whose element's parameters are carried (GENSYS's coefficients), the others carry their design
-        self.coefficient_axles = tuple(a for a in problem.air_axles if springs[a].reduced and coefficients)
-        carried = [(a, n) for a in problem.air_axles for n in self._own_names(a)]
-        self.carried_names = tuple(f"{n}_{a}" for a, n in carried)
-        self._coefficient_rows = [i for i, (a, _) in enumerate(carried) if a in self.coefficient_axles]
+        #: the positions whose element's parameters are carried (GENSYS's coefficients), the others carry their design
+        self.coefficient_positions = tuple(p for p, spring in self.springs.items() if spring.reduced and coefficients)
+        carried = [(p, n) for p in problem.positions for n in self._own_names(p)]
+        self.carried_names = tuple(f"{n}_{p}" for p, n in carried)
+        self._coefficient_rows = [i for i, (p, _) in enumerate(carried) if p in self.coefficient_positions]
         self.fixed_names = tuple(n for n in air_model.parameters if n not in self.carried_names)
 
-    def _own_names(self, axle: str) -> tuple[str, ...]:
-        spring = self.problem.springs[axle]
-        return spring.parameters if axle in self.coefficient_axles else spring.design_parameters
+    def _own_names(self, position: str) -> tuple[str, ...]:
+        spring = self.springs[position]
+        return spring.parameters if position in self.coefficient_positions else spring.design_parameters
 
     # -- the design ---------------------------------------------------------------------------
 
     def _slices(self) -> list[tuple[str, int, int]]:
         result, k = [], 0
-        for axle in self.problem.air_axles:
-            size = len(self.problem.springs[axle].design_parameters)
-            result.append((axle, k, k + size))
+        for position, spring in self.springs.items():
+            size = len(spring.design_parameters)
+            result.append((position, k, k + size))
             k += size
         return result
 
     def designs_of(self, theta: Any) -> dict[str, dict[str, Any]]:
-        """Each air axle's physical design of scaled coordinates."""
-        return {axle: self.problem.designs[axle].from_unit([theta[i] for i in range(a, b)])
-                for axle, a, b in self._slices()}
+        """Each design position's physical design of scaled coordinates."""
+        return {position: self.problem.designs[position].from_unit([theta[i] for i in range(a, b)])
+                for position, a, b in self._slices()}
 
     def design_of(self, theta: Any) -> dict[str, Any]:
-        return {f"{n}_{axle}": v for axle, design in self.designs_of(theta).items() for n, v in design.items()}
+        return {f"{n}_{position}": v for position, design in self.designs_of(theta).items() for n, v in design.items()}
 
     def theta_of(self, design: Mapping[str, float]) -> np.ndarray:
         parts = []
-        for axle in self.problem.air_axles:
-            space = self.problem.designs[axle]
-            own = design[axle] if axle in design else {n: design[f"{n}_{axle}"] for n in space.names}
+        for position in self.problem.positions:
+            space = self.problem.designs[position]
+            own = design[position] if position in design else {n: design[f"{n}_{position}"] for n in space.names}
             parts.append(space.to_unit(own))
         return np.concatenate(parts)
 
     def carried(self, theta: Any) -> Any:
         rows = []
-        for axle, a, b in self._slices():
+        for position, a, b in self._slices():
             part = [theta[i] for i in range(a, b)]
-            if axle in self.coefficient_axles:
-                spring = self.problem.springs[axle]
-                values = spring.parameters_of(self.problem.designs[axle].from_unit(part))
+            if position in self.coefficient_positions:
+                spring = self.springs[position]
+                values = spring.parameters_of(self.problem.designs[position].from_unit(part))
                 rows += [values[c] for c in spring.parameters]
             else:
                 rows += part
         return ca.vertcat(*rows)
 
     def carried_scale(self, theta: np.ndarray) -> np.ndarray:
-        """A coefficient axle's coefficients by their starting values, a design axle's scaled coordinates by 1."""
+        """A coefficient position's coefficients by their starting values, a design position's scaled
+        coordinates by 1."""
         values = np.array(self.carried(ca.DM(theta)), dtype=float).ravel()
         scale = np.ones(values.size)
         scale[self._coefficient_rows] = values[self._coefficient_rows]
@@ -164,15 +166,24 @@ class FullCarPlant(Plant):
 
     def model_parameters(self, carried: Any, fixed: Any, n: int) -> Any:
         values, k = {}, 0
-        for axle in self.problem.air_axles:
-            names = self._own_names(axle)
+        for position in self.problem.positions:
+            names = self._own_names(position)
             rows = [carried[k + i, :] for i in range(len(names))]
-            if axle not in self.coefficient_axles:
-                rows = list(self.problem.designs[axle].from_unit(rows).values())
-            values.update({f"{name}_{axle}": row for name, row in zip(names, rows)})
+            if position not in self.coefficient_positions:
+                rows = list(self.problem.designs[position].from_unit(rows).values())
+            values.update({f"{name}_{position}": row for name, row in zip(names, rows)})
             k += len(names)
         return ca.vertcat(*[values[name] if name in values else ca.repmat(fixed[self.fixed_names.index(name)], 1, n)
                             for name in self.model.parameters])
+
+    def constraints(self, theta: Any, fixed: Any) -> Sequence[Constraint]:
+        """With ``static_load``: every design position's spring carries one corner's weight at rest
+        (``F_static / (m_corner g) - 1 = 0``, :meth:`FullCarProblem.corner_masses`)."""
+        if not self.problem.static_load:
+            return ()
+        return tuple(Constraint(f"static_load_{position}",
+                                carried_load_residual(spring, design, self.problem.position_mass(position)))
+                     for (position, spring), design in zip(self.springs.items(), self.designs_of(theta).values()))
 
     def fixed_values(self) -> np.ndarray:
         values = air_parameters(self.problem, self.problem.initial_designs,

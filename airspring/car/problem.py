@@ -35,7 +35,7 @@ from typing import Any
 from airspring.car.roads import car_road
 from airspring.car.size import check_full_car_size
 from airspring.errors import AirspringError, ProblemError
-from airspring.physics.full_car import PASSIVE, axle_springs
+from airspring.physics.full_car import CORNERS, PASSIVE, axle_springs, design_positions
 from airspring.physics.springs.base import AirSpring
 from airspring.physics.springs.registry import DEFAULT, element_class, names
 from airspring.problem.data import data_path, resolve_data
@@ -102,7 +102,13 @@ class FullCarProblem:
         (:mod:`airspring.physics.springs`) or ``"passive"`` (that axle keeps its
         Table 2 spring and damper); :attr:`springs` holds the elements.
     designs : mapping
-        A :class:`~airspring.problem.problem.DesignSpace` per air axle.
+        A :class:`~airspring.problem.problem.DesignSpace` per design position
+        (:attr:`positions`): per air axle, or per air corner with ``symmetric`` False.
+    symmetric : bool
+        Left equals right: one design per air axle (the default), or each corner its own.
+    static_load : bool
+        Enforce that every air corner's spring carries its corner weight at rest
+        (``(p_i - p_atm) A_e = m_corner g`` for a bag; :meth:`corner_masses`).
     roads, checks : tuple
         Fitted :class:`CarRoadCase` and checked roads (:class:`airspring.car.roads.CarRoad`).
     output_weights : mapping
@@ -126,6 +132,8 @@ class FullCarProblem:
     #: A quarter-car problem file whose identified design starts both air axles (``[start] quarter_car``);
     #: None: the ``[design]`` initial guesses.
     seed_problem: Path | None = None
+    symmetric: bool = True
+    static_load: bool = False
     source: str = "<full-car problem>"
     title: str = ""
 
@@ -142,14 +150,22 @@ class FullCarProblem:
         if not self.air_axles:
             raise ProblemError(f"air_spring in {self.source}: at least one axle must have an air spring "
                                f"(front and rear are both 'passive': nothing to identify)")
-        missing = [a for a in self.air_axles if a not in self.designs]
+        missing = [p for p in self.positions if p not in self.designs]
         if missing:
-            raise ProblemError(f"design in {self.source}: no design space for the {' and '.join(missing)} axle")
-        for axle in self.air_axles:
-            if self.designs[axle].names != self.springs[axle].design_parameters:
-                raise ProblemError(f"design.{axle} in {self.source}: the {self.springs[axle].name} air spring's design "
-                                   f"parameters are {', '.join(self.springs[axle].design_parameters)}; the box gives "
-                                   f"{', '.join(self.designs[axle].names)}")
+            raise ProblemError(f"design in {self.source}: no design space for {', '.join(missing)} "
+                               f"({'axles' if self.symmetric else 'corners'} with an air spring)")
+        for position in self.positions:
+            spring = self.spring_at(position)
+            if self.designs[position].names != spring.design_parameters:
+                raise ProblemError(f"design.{position} in {self.source}: the {spring.name} air spring's design "
+                                   f"parameters are {', '.join(spring.design_parameters)}; the box gives "
+                                   f"{', '.join(self.designs[position].names)}")
+        if self.static_load:
+            without = [a for a in self.air_axles if not self._springs[a].has_static_force]
+            if without:
+                raise ProblemError(f"design.static_load in {self.source}: the {', '.join(without)} axle's "
+                                   f"{self._springs[without[0]].name} element has no static force to carry its "
+                                   "corner's weight; set static_load = false")
         if not self.roads:
             raise ProblemError(f"[[roads]] in {self.source}: at least one road is needed")
         check_road_names([(f"roads[{i}].name", c.name) for i, c in enumerate(self.roads)]
@@ -175,9 +191,39 @@ class FullCarProblem:
         return tuple(a for a in FULL_CAR_AXLES if self._springs[a] is not None)
 
     @property
+    def positions(self) -> tuple[str, ...]:
+        """Where the designs sit, in order: the air axles, or with ``symmetric`` False the air corners
+        (:func:`airspring.physics.full_car.design_positions`)."""
+        return design_positions(self._springs, self.symmetric)
+
+    def spring_at(self, position: str) -> AirSpring:
+        """The element of a design position (an axle or a corner)."""
+        return self._springs[position.split("_")[0]]
+
+    def corners_of(self, position: str) -> tuple[str, ...]:
+        """The corners a design position sets: both of an axle's, or the corner itself."""
+        return tuple(c for c in CORNERS if c == position or c.split("_")[0] == position)
+
+    def corner_masses(self) -> dict[str, float]:
+        """The body mass each corner carries at rest (kg): the lever rule between the axles (the
+        centre of gravity ``l_1`` behind the front axle, ``l_2`` ahead of the rear), then half to
+        each side (the centre of gravity on the centre line). Pitch and roll inertia play no part
+        at rest."""
+        l1, l2 = float(self.vehicle.front_axle_distance), float(self.vehicle.rear_axle_distance)
+        mass = float(self.vehicle.sprung_mass)
+        share = {"front": l2 / (l1 + l2) / 2, "rear": l1 / (l1 + l2) / 2}
+        return {c: mass * share[c.split("_")[0]] for c in CORNERS}
+
+    def position_mass(self, position: str) -> float:
+        """The body mass one corner of a design position carries at rest (each of an axle's two corners
+        carries the same)."""
+        return self.corner_masses()[self.corners_of(position)[0]]
+
+    @property
     def design_names(self) -> tuple[str, ...]:
-        """``initial_pressure_front, ..., pipe_diameter_rear``: the NLP's design, in order."""
-        return tuple(f"{n}_{a}" for a in self.air_axles for n in self._springs[a].design_parameters)
+        """``initial_pressure_front, ..., pipe_diameter_rear`` (or ``..._front_left, ...`` per corner):
+        the NLP's design, in order."""
+        return tuple(f"{n}_{p}" for p in self.positions for n in self.spring_at(p).design_parameters)
 
     @property
     def eps_schedule(self) -> tuple[float, ...]:
@@ -185,8 +231,8 @@ class FullCarProblem:
 
     @property
     def initial_designs(self) -> dict[str, dict[str, float]]:
-        """The problem's own start, per air axle."""
-        return {a: dict(self.designs[a].initial) for a in self.air_axles}
+        """The problem's own start, per design position."""
+        return {p: dict(self.designs[p].initial) for p in self.positions}
 
     @property
     def wheelbase(self) -> float:
@@ -196,6 +242,11 @@ class FullCarProblem:
         """A copy with some fields replaced; a settings group given as a mapping changes only its keys."""
         if "eps_schedule" in changes:
             changes["smoothing"] = {"eps": tuple(changes.pop("eps_schedule"))}
+        if changes.get("symmetric", self.symmetric) != self.symmetric and "designs" not in changes:
+            # the same boxes, per corner (an axle's for each of its corners) or per axle (its left corner's)
+            by_axle = {p.split("_")[0]: space for p, space in self.designs.items()}
+            changes["designs"] = by_axle if changes["symmetric"] else {
+                c: by_axle[c.split("_")[0]] for c in CORNERS if c.split("_")[0] in by_axle}
         for name in _SETTINGS:
             value = changes.get(name)
             if isinstance(value, Mapping):
@@ -236,8 +287,14 @@ def full_car_section(front: type[AirSpring], rear: type[AirSpring]) -> Section:
                 Field("rear", "", "The rear axle's suspension in the air car: an air-spring element's name or "
                       "'passive'.", kind=str, default=DEFAULT),
             )),
-            Section("design", "The design of each air axle (left equals right).", (
+            Section("design", "The design of each air axle (left equals right), or of each corner.", (
                 Field("scaling", "", "Map of each box onto [0, 1] in the NLP.", kind=str, default="log", choices=SCALINGS),
+                Field("symmetric", "", "Left equals right: one design per air axle; false: each corner its own design "
+                      "(four per car, each in its axle's box and from its axle's initial guess).", kind=bool,
+                      default=True),
+                Field("static_load", "", "Enforce that every air corner's spring carries its corner weight at rest "
+                      "((p_i - p_atm) A_e = m_corner g for a bag; the body's weight shared by the lever rule between "
+                      "the axles, then half to each side).", kind=bool, default=False),
             ), tuple(_design_section(a, s) for a, s in (("front", front), ("rear", rear)))),
             Section("track", "Road settings the [[roads]] and [[checks]] entries get unless they give their own "
                     "(right and right_phase: periodic roads only).", (
@@ -381,8 +438,12 @@ def load_full_car_problem(path: str | Path | None = None) -> FullCarProblem:
             raise ProblemError(f"start.quarter_car = {given!r} in {source}: no such problem file "
                                f"({display_path(seed_problem)}); {advice}")
     suspensions = {a: values["air_spring"][a] for a in FULL_CAR_AXLES}
-    designs = {a: _design_space(values["design"][a], a, values["design"]["scaling"], source, classes[a])
-               for a in FULL_CAR_AXLES if suspensions[a] != PASSIVE}
+    symmetric = values["design"]["symmetric"]
+    axle_designs = {a: _design_space(values["design"][a], a, values["design"]["scaling"], source, classes[a])
+                    for a in FULL_CAR_AXLES if suspensions[a] != PASSIVE}
+    # four corner designs: each corner starts from, and is bounded by, its axle's table
+    designs = axle_designs if symmetric else {c: axle_designs[c.split("_")[0]] for c in CORNERS
+                                              if c.split("_")[0] in axle_designs}
     problem = FullCarProblem(
         vehicle=vehicle,
         constants=constants,
@@ -393,6 +454,8 @@ def load_full_car_problem(path: str | Path | None = None) -> FullCarProblem:
         checks=tuple(checks),
         output_weights=dict(values["outputs"]),
         seed_problem=seed_problem,
+        symmetric=symmetric,
+        static_load=values["design"]["static_load"],
         source=source,
         title=values["title"],
         **{name: from_table(cls, values[name]) for name, cls in _SETTINGS.items()},

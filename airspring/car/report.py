@@ -22,32 +22,35 @@ import numpy as np
 from airspring.car.problem import OUTPUTS
 from airspring.car.validation import validation_reasons
 from airspring.output.document import versions
-from airspring.physics.full_car import CORNERS, passive_modes
+from airspring.physics.full_car import passive_modes
 from airspring.physics.springs.base import carried_load
 from airspring.registry import GRAVITY, unit
 from airspring.storage import dumps_strict, write_atomic
 
-__all__ = ["full_car_document", "static_loads", "summary_lines", "road_figure", "write_full_car_outputs"]
+__all__ = ["full_car_document", "corner_designs", "static_loads", "summary_lines", "road_figure", "write_full_car_outputs"]
 
 _SCALE = {"body_heave": (1e3, "mm"), "body_pitch": (1e3, "mrad"), "body_roll": (1e3, "mrad")}
+
+
+def corner_designs(result: Any) -> dict[str, dict[str, float]]:
+    """The design at every air corner: its position's (its axle's when left equals right)."""
+    problem = result.problem
+    return {corner: dict(result.designs[position]) for position in problem.positions
+            for corner in problem.corners_of(position)}
 
 
 def static_loads(result: Any) -> dict[str, dict[str, float]]:
     """What each air corner's spring carries at rest (its static force, ``(p_i - p_atm) A_e`` for a
     bag), against its corner weight: the body's weight shared by the axles by the lever rule,
-    then by left and right (:func:`airspring.physics.springs.base.static_load`)."""
-
-    vehicle = result.problem.vehicle
-    l1, l2 = float(vehicle.front_axle_distance), float(vehicle.rear_axle_distance)
-    shares = {"front": l2 / (2 * (l1 + l2)), "rear": l1 / (2 * (l1 + l2))}
+    then by left and right (:meth:`~airspring.car.problem.FullCarProblem.corner_masses`,
+    :func:`airspring.physics.springs.base.carried_load`)."""
+    problem = result.problem
+    masses = problem.corner_masses()
     loads = {}
-    for corner in CORNERS:
-        axle = corner.split("_")[0]
-        if axle in result.designs:
-            mass = float(vehicle.sprung_mass) * shares[axle]
-            spring = result.problem.springs[axle]
-            if spring.has_static_force:
-                loads[corner] = {**carried_load(spring, result.designs[axle], mass), "corner_mass": mass}
+    for corner, design in corner_designs(result).items():
+        spring = problem.spring_at(corner)
+        if spring.has_static_force:
+            loads[corner] = {**carried_load(spring, design, masses[corner]), "corner_mass": masses[corner]}
     return loads
 
 
@@ -104,13 +107,15 @@ def full_car_document(result: Any, checks: Sequence[Any], timing: dict[str, floa
         "message": result.message,
         "failures": list(failures),
         "problem": {"source": problem.source, "title": problem.title, "horizon": problem.horizon,
-                    "suspensions": dict(problem.suspensions),
+                    "suspensions": dict(problem.suspensions), "symmetric": problem.symmetric,
+                    "static_load": problem.static_load,
                     "roads": [{"name": c.name, "speed": c.road.speed, "delay": c.road.delay,
                                "right_track": c.road.right_track} for c in problem.roads]},
         "design": {a: dict(d) for a, d in result.designs.items()},
-        "design_units": {n: unit(n) for a in problem.air_axles for n in problem.designs[a].names},
+        "designs": corner_designs(result),
+        "design_units": {n: unit(n) for a in problem.positions for n in problem.designs[a].names},
         "bounds": {a: {n: [problem.designs[a].lower[n], problem.designs[a].upper[n]] for n in problem.designs[a].names}
-                   for a in problem.air_axles},
+                   for a in problem.positions},
         "initial_design": result.diagnostics.get("initial_designs"),
         "seeded": result.diagnostics.get("seeded", False),
         "coefficients": result.coefficients,
@@ -162,8 +167,9 @@ def summary_lines(result: Any, checks: Sequence[Any], document: dict[str, Any]) 
         if not check.fitted:
             lines.append(f"  {check.name:10s} (check) " + (check.failure or " / ".join(
                 f"{check.nrmse[o]:.4f}" for o in OUTPUTS)))
+    enforced = " (enforced)" if document.get("problem", {}).get("static_load") else ""
     for corner, load in document.get("static_load", {}).items():
-        lines.append(f"static load {corner}: carries {load['carried_force']:.0f} N of {load['corner_weight']:.0f} N "
+        lines.append(f"static load {corner}{enforced}: carries {load['carried_force']:.0f} N of {load['corner_weight']:.0f} N "
                      f"(ratio {load['ratio']:.3f})")
     lines += _ride_lines(document.get("roads", []))
     modes = document.get("passive_modes") or []

@@ -30,13 +30,14 @@ def estimate_full_car_size(problem: Any, *, parametrisation: str = "coefficients
     (:func:`~airspring.car.identification.identify_full_car`'s default: the coefficients).
     """
     model = build_full_car(front=problem.springs["front"], rear=problem.springs["rear"],
-                           constants=problem.constants, smoothing="smooth", parametrisation=parametrisation)
+                           constants=problem.constants, smoothing="smooth", parametrisation=parametrisation,
+                           symmetric=problem.symmetric)
     n_x, degree, n_theta = model.n_states, problem.mesh.degree, len(problem.design_names)
     # carried per interval: a reduced element's parameters (GENSYS's four coefficients, in the coefficient
     # parametrisation), else its design
-    springs = problem.springs
-    n_carried = sum(len(springs[a].parameters) if springs[a].reduced and parametrisation == "coefficients"
-                    else len(springs[a].design_parameters) for a in problem.air_axles)
+    springs = {p: problem.spring_at(p) for p in problem.positions}
+    n_carried = sum(len(s.parameters) if s.reduced and parametrisation == "coefficients"
+                    else len(s.design_parameters) for s in springs.values())
     jacobian = ca.jacobian(model.xdot, ca.vertcat(model.x, model.p))
     per_point = int(jacobian.nnz()) + n_x * (degree + 1)
     variables = constraints = nonzeros = 0

@@ -74,7 +74,7 @@ def validate_full_car(result: Any) -> tuple[CarRoadCheck, ...]:
     tolerances = {"reltol": problem.validation.reltol, "abstol": problem.validation.abstol}
     passive_model, smooth_model = full_car_models(problem)
     exact_model = build_full_car(problem.vehicle, front=problem.springs["front"], rear=problem.springs["rear"],
-                                 smoothing="exact")
+                                 smoothing="exact", symmetric=problem.symmetric)
     passive_values, air_values = passive_parameters(problem), air_parameters(problem, result.designs)
     fits = {fit.name: fit for fit in result.roads}
     roads = [(case.name, case.road, True) for case in problem.roads] + [(r.name, r, False) for r in problem.checks]

@@ -90,6 +90,8 @@ __all__ = [
     "FullCarModel",
     "build_full_car",
     "corner_geometry",
+    "design_position",
+    "design_positions",
     "full_car_parameters",
     "linearise_full_car",
     "full_car_modes",
@@ -109,6 +111,20 @@ MOTIONS = ("heave", "pitch", "roll", "wheel_hop")
 
 def _axle(corner: str) -> str:
     return corner.split("_")[0]
+
+
+def design_position(corner: str, symmetric: bool = True) -> str:
+    """Where a corner's design comes from: its axle (left equals right) or, with ``symmetric``
+    False, the corner itself (four independent corner designs)."""
+    return _axle(corner) if symmetric else corner
+
+
+def design_positions(springs: Mapping[str, AirSpring | None], symmetric: bool = True) -> tuple[str, ...]:
+    """The air positions whose designs a car carries, in order: the air axles (``front``, ``rear``)
+    or, with ``symmetric`` False, the air corners (``front_left``, ..., ``rear_right``)."""
+    if symmetric:
+        return tuple(a for a in FULL_CAR_AXLES if springs[a] is not None)
+    return tuple(c for c in CORNERS if springs[_axle(c)] is not None)
 
 
 @dataclass(frozen=True, eq=False)
@@ -172,13 +188,14 @@ def _own_parameters(spring: AirSpring, parametrisation: str) -> tuple[str, ...]:
     return spring.parameters if parametrisation == "coefficients" else spring.design_parameters
 
 
-def _parameter_names(springs: Mapping[str, AirSpring | None], parametrisation: str = "design") -> tuple[str, ...]:
+def _parameter_names(springs: Mapping[str, AirSpring | None], parametrisation: str = "design",
+                     symmetric: bool = True) -> tuple[str, ...]:
     names = [*FULL_CAR_BODY_PARAMETERS]
     names += [f"{n}_{c}" for c in CORNERS for n in FULL_CAR_CORNER_PARAMETERS]
     names += list(FULL_CAR_NONLINEARITIES)
     names += [f"{n}_{c}" for c in CORNERS if springs[_axle(c)] is None for n in FULL_CAR_PASSIVE_PARAMETERS]
-    names += [f"{n}_{a}" for a in FULL_CAR_AXLES if springs[a] is not None
-              for n in _own_parameters(springs[a], parametrisation)]
+    names += [f"{n}_{position}" for position in design_positions(springs, symmetric)
+              for n in _own_parameters(springs[_axle(position)], parametrisation)]
     return tuple(names)
 
 
@@ -211,6 +228,7 @@ def build_full_car(
     smoothing: str = "exact",
     eps: float = 1e-3,
     parametrisation: str = "design",
+    symmetric: bool = True,
 ) -> FullCarModel:
     """Build the seven-degree-of-freedom full car as CasADi symbols (module notes).
 
@@ -234,6 +252,9 @@ def build_full_car(
         or its element's parameters (GENSYS: the four response coefficients
         ``C_z1_<axle>, C_z2_<axle>, M_<axle>, b_z_<axle>``; :func:`full_car_parameters`
         computes them); for an element whose parameters are its design, the two agree.
+    symmetric : bool
+        An air axle's two corners share one design (``<design>_<axle>``, left equals right),
+        or each corner has its own (``<design>_<corner>``, :func:`design_positions`).
 
     Examples
     --------
@@ -247,7 +268,7 @@ def build_full_car(
 
     internal = tuple(f"{n}_{c}" for c in CORNERS if springs[_axle(c)] is not None for n in springs[_axle(c)].states)
     state_names = (*FULL_CAR_STATES, *internal)
-    parameter_names = _parameter_names(springs, parametrisation)
+    parameter_names = _parameter_names(springs, parametrisation, symmetric)
     x, xs = symbols(state_names)
     u, us = symbols(FULL_CAR_INPUTS)
     p, ps = symbols(parameter_names)
@@ -271,7 +292,8 @@ def build_full_car(
                    "spring_nonlinearity": ps["spring_nonlinearity"], "damper_nonlinearity": ps["damper_nonlinearity"]}
             force = _PASSIVE.equations(deflection, deflection_rate, {}, own, used_width).force
         else:
-            own = {n: ps[f"{n}_{_axle(corner)}"] for n in _own_parameters(spring, parametrisation)}
+            position = design_position(corner, symmetric)
+            own = {n: ps[f"{n}_{position}"] for n in _own_parameters(spring, parametrisation)}
             parameters = own if parametrisation == "coefficients" else spring.parameters_of(own)
             state = {n: xs[f"{n}_{corner}"] for n in spring.states}
             equations = spring.equations(deflection, deflection_rate, state, parameters, used_width)
@@ -331,7 +353,8 @@ def build_full_car(
     outputs.update(extra_outputs)
     kinds = {a: _suspension_name(springs[a]) for a in FULL_CAR_AXLES}
     air = [s for s in springs.values() if s is not None]
-    name = f"full_car_{kinds['front']}_{kinds['rear']}" + ("_coefficients" if parametrisation == "coefficients" else "")
+    name = (f"full_car_{kinds['front']}_{kinds['rear']}" + ("_coefficients" if parametrisation == "coefficients" else "")
+            + ("" if symmetric else "_corners"))
     names = (*state_names, *FULL_CAR_INPUTS, *parameter_names, *outputs)
     return FullCarModel(
         name=name,
@@ -353,6 +376,7 @@ def build_full_car(
             "front": kinds["front"],
             "rear": kinds["rear"],
             "parametrisation": parametrisation,
+            "symmetric": bool(symmetric),
             "beta": air[0].beta if air else None,
             "constants": dict(air[0].constants) if air else None,
             "vehicle": getattr(vehicle, "source", None),
@@ -371,8 +395,9 @@ def full_car_parameters(
     designs: Mapping[str, Mapping[str, float]] | None = None,
     parametrisation: str = "design",
     constants: Mapping[str, float] | None = None,
+    symmetric: bool = True,
 ) -> dict[str, float]:
-    """The parameters of :func:`build_full_car` from a vehicle (and an air design per air axle).
+    """The parameters of :func:`build_full_car` from a vehicle (and an air design per air position).
 
     Parameters
     ----------
@@ -381,13 +406,16 @@ def full_car_parameters(
     front, rear : "passive", an element's name or an element
         As for :func:`build_full_car`.
     designs : mapping, optional
-        ``{"front": design, "rear": design}``, each its element's design parameters
-        by name; needed for each air axle.
+        A design per air position, each its element's design parameters by name:
+        ``{"front": design, "rear": design}``, or with ``symmetric`` False one per air
+        corner (``front_left``, ...; a corner not given takes its axle's design).
     parametrisation : {"design", "coefficients"}
         As for :func:`build_full_car`: with "coefficients" an axle's element
         parameters of its design (GENSYS: the four response coefficients).
     constants : mapping, optional
         The air-spring constants of an axle given by name (built-in when omitted).
+    symmetric : bool
+        As for :func:`build_full_car`.
 
     Returns
     -------
@@ -404,18 +432,19 @@ def full_car_parameters(
             values[f"{n}_{corner}"] = float(getattr(chosen, n))
     for n in FULL_CAR_NONLINEARITIES:
         values[n] = float(vehicle.nonlinearity[n.replace("_nonlinearity", "")])
-    for axle, spring in springs.items():
-        if spring is None:
-            continue
-        if axle not in designs:
-            raise ParameterError(f"the {axle} axle is {spring.name}: designs must give its design parameters "
+    for position in design_positions(springs, symmetric):
+        spring = springs[_axle(position)]
+        given = designs.get(position, designs.get(_axle(position)))
+        if given is None:
+            raise ParameterError(f"the {position.replace('_', ' ')} {'axle' if symmetric else 'corner'} is "
+                                 f"{spring.name}: designs must give its design parameters "
                                  f"({', '.join(spring.design_parameters)})")
-        design = spring.check_design(designs[axle], f"design of the {axle} axle")
-        values.update({f"{n}_{axle}": v for n, v in design.items()})
+        design = spring.check_design(given, f"design of the {position.replace('_', ' ')} position")
+        values.update({f"{n}_{position}": v for n, v in design.items()})
         if parametrisation == "coefficients":
             own = spring.parameters_of(design)
-            values.update({f"{n}_{axle}": float(own[n]) for n in spring.parameters})
-    names = _parameter_names(springs, parametrisation)
+            values.update({f"{n}_{position}": float(own[n]) for n in spring.parameters})
+    names = _parameter_names(springs, parametrisation, symmetric)
     return {n: values[n] for n in names}
 
 
