@@ -134,6 +134,8 @@ _ALL: tuple[Quantity, ...] = (
     # -- the full car (Table 2)
     _q("roll_inertia", "kg m^2", "Roll moment of inertia of the sprung mass", "J_x", **_INERTIA),
     _q("pitch_inertia", "kg m^2", "Pitch moment of inertia of the sprung mass", "J_y", **_INERTIA),
+    _q("yaw_inertia", "kg m^2", "Yaw moment of inertia of the sprung mass (only the exact body kinematics uses it; "
+       "not in Table 2: default J_x + J_y, an ASSUMPTION)", "J_z", **_INERTIA),
     _q("front_axle_distance", "m", "Distance from the centre of gravity to the front axle", "l_1", **_LENGTH),
     _q("rear_axle_distance", "m", "Distance from the centre of gravity to the rear axle", "l_2", **_LENGTH),
     _q("track_width", "m", "Track width", "b", **_LENGTH),

@@ -18,6 +18,38 @@ deflection ``e_i = z_ui - z_ri`` (:func:`airspring.physics.quarter_car.tyre_forc
     J_x phi''     = -sum y_i F_i
     m_ui z_ui''   =  F_i - F_ti
 
+Body kinematics (``kinematics``): ``"small_angle"`` (the default, as above) or
+``"exact"`` (model.md section 9). The exact body is rotated by
+``R = R_pitch(theta) R_roll(phi)`` (roll about the body's x axis, then pitch
+about y), so the body point ``(x_i, y_i, 0)`` above corner ``i`` is at height::
+
+    z_bi = z - x_i sin(theta) + y_i sin(phi) cos(theta)
+
+The struts stay vertical and the wheels move vertically: every force is
+vertical and acts at the corner's body point, whose horizontal motion (of order
+angle^2) is not followed. The body's angular velocity in its own axes is
+``(phi', theta' cos(phi), -theta' sin(phi))``, so its kinetic energy is::
+
+    T = M z'^2 / 2 + (J_x phi'^2 + J(phi) theta'^2) / 2,   J(phi) = J_y cos^2(phi) + J_z sin^2(phi)
+
+with the yaw inertia ``J_z`` (parameter ``yaw_inertia``, exact model only).
+Lagrange's equations with the generalized forces of virtual work
+``Q_q = sum_i (-F_i) dz_bi/dq`` (q = z, theta, phi) give::
+
+    M z''                                = Q_z
+    J(phi) theta'' + J'(phi) phi' theta' = Q_theta
+    J_x phi'' - J'(phi) theta'^2 / 2     = Q_phi
+
+derived by CasADi from ``T`` and ``z_bi`` (:func:`_lagrange_accelerations`).
+The forces stay deviations from the static ones: with the static spring forces
+``F0_i`` (tension positive) balancing gravity at rest, ``sum F0_i = -M g``,
+``sum x_i F0_i = 0`` and ``sum y_i F0_i = 0``; their potential ``sum F0_i z_bi``
+is then ``-M g z`` for every pitch and roll (the ``sin`` terms carry the
+vanishing sums), which cancels gravity's ``M g z`` exactly. At rest the exact and
+the small-angle model have the same linearisation (the same passive modes) and
+the same jump map; the small-angle heights err by about
+``|x_i| theta^3 / 6 + |y_i| (phi^3 / 6 + phi theta^2 / 2)`` (:func:`small_angle_error`).
+
 The suspension of an axle (both its corners) is chosen when building:
 
 * ``"passive"``: the Table 2 spring and damper with their nonlinear terms, as the
@@ -65,6 +97,7 @@ from airspring.physics.quarter_car import tyre_force
 from airspring.physics.springs.base import AirSpring
 from airspring.physics.springs.passive import SpringDamper
 from airspring.physics.springs.registry import element, element_class
+from airspring.problem.parameter_sets import yaw_inertia_of
 from airspring.registry import (
     FULL_CAR_AXLES,
     FULL_CAR_BODY_OUTPUTS,
@@ -91,6 +124,9 @@ __all__ = [
     "build_full_car",
     "corner_geometry",
     "full_car_parameters",
+    "KINEMATICS",
+    "corner_height",
+    "small_angle_error",
     "linearise_full_car",
     "full_car_modes",
     "passive_modes",
@@ -105,6 +141,8 @@ PARAMETRISATIONS = ("design", "coefficients")
 _PASSIVE = SpringDamper()
 #: The motions a mode can be dominated by, from the eigenvector's kinetic-energy shares.
 MOTIONS = ("heave", "pitch", "roll", "wheel_hop")
+#: The body kinematics: small pitch and roll angles (linear corner heights), or exact rotations.
+KINEMATICS = ("small_angle", "exact")
 
 
 def _axle(corner: str) -> str:
@@ -144,6 +182,57 @@ def corner_geometry(values: Mapping[str, Any], corner: str) -> tuple[Any, Any]:
     x = values["front_axle_distance"] if corner.startswith("front") else -values["rear_axle_distance"]
     y = values["track_width"] / 2 if corner.endswith("left") else -values["track_width"] / 2
     return x, y
+
+
+def _check_kinematics(kinematics: str) -> None:
+    if kinematics not in KINEMATICS:
+        raise ParameterError(f"kinematics must be one of {', '.join(KINEMATICS)}; got {kinematics!r}")
+
+
+def _kinematic_parameters(kinematics: str) -> tuple[str, ...]:
+    """The parameters only the exact kinematics has, after all others: the yaw inertia ``J_z``."""
+    return ("yaw_inertia",) if kinematics == "exact" else ()
+
+
+def corner_height(heave: Any, pitch: Any, roll: Any, x: Any, y: Any, kinematics: str = "small_angle") -> Any:
+    """Height ``z_bi`` of the body point ``(x, y)`` (module notes), CasADi symbols or numpy arrays.
+
+    Small angles: ``z - x theta + y phi``; exact: ``z - x sin(theta) + y sin(phi) cos(theta)``.
+    """
+    _check_kinematics(kinematics)
+    if kinematics == "small_angle":
+        return heave - x * pitch + y * roll
+    math_of = ca if isinstance(pitch, (ca.SX, ca.MX, ca.DM)) or isinstance(roll, (ca.SX, ca.MX, ca.DM)) else np
+    return heave - x * math_of.sin(pitch) + y * math_of.sin(roll) * math_of.cos(pitch)
+
+
+def small_angle_error(pitch: float, roll: float, x: float, y: float) -> float:
+    """The small-angle model's error in the height of the body point ``(x, y)`` at pitch and roll (m).
+
+    ``|x| |theta|^3 / 6 + |y| (|phi|^3 / 6 + |phi| theta^2 / 2)``: the leading terms of
+    ``-x (sin(theta) - theta) + y (sin(phi) cos(theta) - phi)``, a bound on the exact
+    difference for angles below about 0.5 rad (the series alternate).
+    """
+    pitch, roll = abs(float(pitch)), abs(float(roll))
+    return abs(x) * pitch**3 / 6 + abs(y) * (roll**3 / 6 + roll * pitch**2 / 2)
+
+
+def _lagrange_accelerations(model_symbols: Mapping[str, Any], points: list[Any], forces: list[Any]) -> list[Any]:
+    """``z'', theta'', phi''`` of the exact body (module notes) from Lagrange's equations, by CasADi:
+    ``T`` of the body, the generalized forces by virtual work of the vertical forces ``F_i`` at ``z_bi``."""
+    ps, xs = model_symbols["parameters"], model_symbols["states"]
+    q = ca.vertcat(xs["body_heave"], xs["body_pitch"], xs["body_roll"])
+    rates = ca.vertcat(xs["body_heave_velocity"], xs["body_pitch_rate"], xs["body_roll_rate"])
+    roll, pitch_rate, roll_rate = xs["body_roll"], xs["body_pitch_rate"], xs["body_roll_rate"]
+    pitch_axis = ps["pitch_inertia"] * ca.cos(roll) ** 2 + ps["yaw_inertia"] * ca.sin(roll) ** 2  # J(phi)
+    kinetic = (ps["sprung_mass"] * xs["body_heave_velocity"] ** 2 + ps["roll_inertia"] * roll_rate**2
+               + pitch_axis * pitch_rate**2) / 2
+    generalized = -ca.mtimes(ca.jacobian(ca.vertcat(*points), q).T, ca.vertcat(*forces))  # Q_q
+    momentum = ca.gradient(kinetic, rates)  # dT/dq'
+    mass = ca.jacobian(momentum, rates)  # diagonal: diag(M, J(phi), J_x)
+    # d/dt dT/dq' - dT/dq = Q, with d/dt dT/dq' = mass q'' + (d momentum / dq) q'
+    right = generalized - ca.jtimes(momentum, q, rates) + ca.gradient(kinetic, q)
+    return [right[k] / mass[k, k] for k in range(3)]
 
 
 def axle_springs(front: Any = PASSIVE, rear: Any = PASSIVE,
@@ -211,6 +300,7 @@ def build_full_car(
     smoothing: str = "exact",
     eps: float = 1e-3,
     parametrisation: str = "design",
+    kinematics: str = "small_angle",
 ) -> FullCarModel:
     """Build the seven-degree-of-freedom full car as CasADi symbols (module notes).
 
@@ -234,6 +324,9 @@ def build_full_car(
         or its element's parameters (GENSYS: the four response coefficients
         ``C_z1_<axle>, C_z2_<axle>, M_<axle>, b_z_<axle>``; :func:`full_car_parameters`
         computes them); for an element whose parameters are its design, the two agree.
+    kinematics : {"small_angle", "exact"}
+        The body's pitch and roll: small angles (linear corner heights), or exact
+        rotations (module notes), which add the parameter ``yaw_inertia`` last.
 
     Examples
     --------
@@ -244,10 +337,11 @@ def build_full_car(
     springs = axle_springs(front, rear, constants)
     check_smoothing(smoothing, eps)
     _check_parametrisation(parametrisation)
+    _check_kinematics(kinematics)
 
     internal = tuple(f"{n}_{c}" for c in CORNERS if springs[_axle(c)] is not None for n in springs[_axle(c)].states)
     state_names = (*FULL_CAR_STATES, *internal)
-    parameter_names = _parameter_names(springs, parametrisation)
+    parameter_names = _parameter_names(springs, parametrisation) + _kinematic_parameters(kinematics)
     x, xs = symbols(state_names)
     u, us = symbols(FULL_CAR_INPUTS)
     p, ps = symbols(parameter_names)
@@ -258,11 +352,17 @@ def build_full_car(
     heave_rate, pitch_rate, roll_rate = xs["body_heave_velocity"], xs["body_pitch_rate"], xs["body_roll_rate"]
     heave_force, pitch_moment, roll_moment = ca.SX(0), ca.SX(0), ca.SX(0)
     wheel_accelerations, internal_rates, corner_outputs, extra_outputs, rests = [], {}, {}, {}, {}
+    body_points, body_forces = [], []
+    positions = ca.vertcat(heave, pitch, roll)
+    rates = ca.vertcat(heave_rate, pitch_rate, roll_rate)
     for corner in CORNERS:
         spring = springs[_axle(corner)]
         x_i, y_i = corner_geometry(ps, corner)
-        body_point = heave - x_i * pitch + y_i * roll  # z_bi
-        body_point_rate = heave_rate - x_i * pitch_rate + y_i * roll_rate
+        body_point = corner_height(heave, pitch, roll, x_i, y_i, kinematics)  # z_bi
+        if kinematics == "exact":
+            body_point_rate = ca.jtimes(body_point, positions, rates)
+        else:
+            body_point_rate = heave_rate - x_i * pitch_rate + y_i * roll_rate
         wheel, wheel_rate = xs[f"wheel_displacement_{corner}"], xs[f"wheel_velocity_{corner}"]
         deflection, deflection_rate = body_point - wheel, body_point_rate - wheel_rate  # d_i, d_i'
         if spring is None:  # the Table 2 spring and damper, the nonlinearities common to the corners
@@ -290,6 +390,8 @@ def build_full_car(
         f_tyre = tyre_force(
             wheel - us[f"road_displacement_{corner}"], wheel_rate - us[f"road_rate_{corner}"], tyre_values, used_width
         )
+        body_points.append(body_point)
+        body_forces.append(force)
         heave_force -= force
         pitch_moment += x_i * force
         roll_moment -= y_i * force
@@ -300,9 +402,13 @@ def build_full_car(
             "suspension_force": force,
             "tyre_force": f_tyre,
         }
-    heave_acceleration = heave_force / ps["sprung_mass"]
-    pitch_acceleration = pitch_moment / ps["pitch_inertia"]
-    roll_acceleration = roll_moment / ps["roll_inertia"]
+    if kinematics == "exact":
+        heave_acceleration, pitch_acceleration, roll_acceleration = _lagrange_accelerations(
+            {"parameters": ps, "states": xs}, body_points, body_forces)
+    else:
+        heave_acceleration = heave_force / ps["sprung_mass"]
+        pitch_acceleration = pitch_moment / ps["pitch_inertia"]
+        roll_acceleration = roll_moment / ps["roll_inertia"]
     xdot = ca.vertcat(
         heave_rate,
         pitch_rate,
@@ -332,6 +438,7 @@ def build_full_car(
     kinds = {a: _suspension_name(springs[a]) for a in FULL_CAR_AXLES}
     air = [s for s in springs.values() if s is not None]
     name = f"full_car_{kinds['front']}_{kinds['rear']}" + ("_coefficients" if parametrisation == "coefficients" else "")
+    name += "_exact_kinematics" if kinematics == "exact" else ""
     names = (*state_names, *FULL_CAR_INPUTS, *parameter_names, *outputs)
     return FullCarModel(
         name=name,
@@ -353,6 +460,7 @@ def build_full_car(
             "front": kinds["front"],
             "rear": kinds["rear"],
             "parametrisation": parametrisation,
+            "kinematics": kinematics,
             "beta": air[0].beta if air else None,
             "constants": dict(air[0].constants) if air else None,
             "vehicle": getattr(vehicle, "source", None),
@@ -371,6 +479,7 @@ def full_car_parameters(
     designs: Mapping[str, Mapping[str, float]] | None = None,
     parametrisation: str = "design",
     constants: Mapping[str, float] | None = None,
+    kinematics: str = "small_angle",
 ) -> dict[str, float]:
     """The parameters of :func:`build_full_car` from a vehicle (and an air design per air axle).
 
@@ -388,6 +497,9 @@ def full_car_parameters(
         parameters of its design (GENSYS: the four response coefficients).
     constants : mapping, optional
         The air-spring constants of an axle given by name (built-in when omitted).
+    kinematics : {"small_angle", "exact"}
+        As for :func:`build_full_car`: "exact" adds ``yaw_inertia``
+        (:func:`airspring.problem.parameter_sets.yaw_inertia_of`).
 
     Returns
     -------
@@ -396,6 +508,7 @@ def full_car_parameters(
     """
     springs = axle_springs(front, rear, constants)
     _check_parametrisation(parametrisation)
+    _check_kinematics(kinematics)
     designs = dict(designs or {})
     values: dict[str, float] = {n: float(getattr(vehicle, n)) for n in FULL_CAR_BODY_PARAMETERS}
     for corner in CORNERS:
@@ -415,7 +528,9 @@ def full_car_parameters(
         if parametrisation == "coefficients":
             own = spring.parameters_of(design)
             values.update({f"{n}_{axle}": float(own[n]) for n in spring.parameters})
-    names = _parameter_names(springs, parametrisation)
+    if kinematics == "exact":
+        values["yaw_inertia"] = yaw_inertia_of(vehicle)
+    names = _parameter_names(springs, parametrisation) + _kinematic_parameters(kinematics)
     return {n: values[n] for n in names}
 
 

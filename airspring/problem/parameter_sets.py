@@ -47,6 +47,7 @@ __all__ = [
     "load_air_spring_design",
     "load_vehicle",
     "quarter_car_parameters",
+    "yaw_inertia_of",
 ]
 
 # -- schemas -----------------------------------------------------------------
@@ -93,10 +94,15 @@ _VEHICLE_FIELDS: Final = tuple(
     for n in ("sprung_mass", "roll_inertia", "pitch_inertia", "front_axle_distance", "rear_axle_distance", "track_width")
 )
 
+#: Optional: the body's yaw inertia, used by the exact body kinematics only (not in Table 2).
+_YAW_INERTIA: Final = field("yaw_inertia", "Yaw moment of inertia J_z of the sprung mass, used only by the exact body "
+                            "kinematics (not in Table 2); absent: J_x + J_y, an ASSUMPTION (the perpendicular-axis "
+                            "value of a flat body, an upper bound for any body)", default=None)
+
 VEHICLE_SECTION: Final = Section(
     "vehicle",
     "A full-car parameter set (models/*_vehicle.toml).",
-    _VEHICLE_FIELDS,
+    (*_VEHICLE_FIELDS, _YAW_INERTIA),
     (
         Section(
             "corners",
@@ -220,6 +226,10 @@ class Vehicle:
         common ``zeta``; stored read-only.
     source : str
         Where the set comes from (the file, as shown in messages).
+    yaw_inertia : float, optional
+        Yaw inertia J_z [kg m^2], used by the exact body kinematics only (its
+        effect is of order roll^2); None (default): :func:`yaw_inertia_of` gives
+        J_x + J_y (ASSUMPTION: not in Table 2).
 
     Raises
     ------
@@ -237,12 +247,15 @@ class Vehicle:
     corners: Mapping[str, Corner]
     nonlinearity: Mapping[str, float]
     source: str = "Vehicle arguments"
+    yaw_inertia: float | None = None
 
     def __post_init__(self) -> None:
         source = str(self.source)
         object.__setattr__(self, "source", source)
         for item in _VEHICLE_FIELDS:
             object.__setattr__(self, item.name, check_value(item, getattr(self, item.name), source=source))
+        if self.yaw_inertia is not None:
+            object.__setattr__(self, "yaw_inertia", check_value(_YAW_INERTIA, self.yaw_inertia, source=source))
         if not isinstance(self.corners, Mapping):
             raise ParameterError(f"corners of {source} must be a mapping of corner name to Corner")
         if set(self.corners) != set(CORNER_NAMES):
@@ -312,8 +325,20 @@ def load_vehicle(path: str | Path | None = None) -> Vehicle:
     nonlinearity = {"zeta": table["zeta"]}
     for term in NONLINEARITY_TERMS:
         nonlinearity[term] = table["zeta"] if table[term] is None else table[term]
-    scalars = {item.name: values[item.name] for item in _VEHICLE_FIELDS}
+    scalars = {item.name: values[item.name] for item in (*_VEHICLE_FIELDS, _YAW_INERTIA)}
     return Vehicle(**scalars, corners=corners, nonlinearity=nonlinearity, source=source)
+
+
+def yaw_inertia_of(vehicle: Vehicle) -> float:
+    """The body's yaw inertia J_z [kg m^2]: the vehicle's ``yaw_inertia``, or J_x + J_y when it gives none.
+
+    ASSUMPTION (Table 2 has no J_z): J_x + J_y is the perpendicular-axis value of
+    a flat body and an upper bound for any body (principal moments satisfy
+    J_z <= J_x + J_y). Only the exact body kinematics uses it, through
+    ``J_y cos^2 roll + J_z sin^2 roll``, so its effect is of order roll^2.
+    """
+    given = vehicle.yaw_inertia
+    return float(vehicle.roll_inertia + vehicle.pitch_inertia) if given is None else float(given)
 
 
 def quarter_car_parameters(
