@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from airspring.car.kinematics import check_small_angles
 from airspring.car.plant import FullCarPlant
 from airspring.car.problem import FullCarProblem
 from airspring.errors import ProblemError
@@ -52,12 +53,13 @@ def full_car_models(problem: FullCarProblem, *, parametrisation: str = "design")
     ``parametrisation="coefficients"`` builds a GENSYS axle in its four response coefficients
     (:func:`airspring.physics.full_car.build_full_car`), as :func:`identify_full_car` collocates it;
     the default, in the design, takes :func:`airspring.car.transcription.air_parameters`' values.
+    Both take the problem's body kinematics.
     """
 
-    passive = build_full_car(problem.vehicle, smoothing="exact")
+    passive = build_full_car(problem.vehicle, smoothing="exact", kinematics=problem.kinematics)
     air = build_full_car(problem.vehicle, front=problem.springs["front"], rear=problem.springs["rear"],
                          constants=problem.constants, smoothing="smooth", eps=problem.eps_schedule[-1],
-                         parametrisation=parametrisation)
+                         parametrisation=parametrisation, kinematics=problem.kinematics)
     return passive, air
 
 
@@ -126,7 +128,14 @@ def identify_full_car(problem: FullCarProblem, seed: Any = None, *,
     ipopt_options : mapping, optional
         Further Ipopt options, over the problem's (e.g. ``mumps_mem_percent``,
         ``mu_init``), for experiments (``benchmarks/full_car_bench.py``).
+
+    Raises
+    ------
+    ProblemError
+        Before anything is solved, for a problem with ``kinematics = "small_angle"`` whose
+        passive car leaves the small-angle range (:func:`airspring.car.kinematics.check_small_angles`).
     """
+    check_small_angles(problem)  # before any solve: a small-angle problem beyond its range is refused
     clock = {"seed": 0.0, "build": 0.0, "solve": 0.0}
     quarter = {}
     if seed is None and problem.seed_problem is not None:

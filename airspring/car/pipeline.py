@@ -23,7 +23,7 @@ from airspring.car.identification import identify_full_car
 from airspring.car.problem import load_full_car_problem
 from airspring.car.report import full_car_document, summary_lines, write_full_car_outputs
 from airspring.car.validation import validate_full_car, validation_reasons
-from airspring.errors import AirspringError
+from airspring.errors import AirspringError, ProblemError
 from airspring.pipeline import EXIT_BAD_INPUT, EXIT_NOT_CONVERGED, EXIT_SUCCESS
 
 __all__ = ["run_full_car_problem"]
@@ -35,7 +35,9 @@ def run_full_car_problem(path: str | Path, out_dir: str | Path, *, quiet: bool =
 
     Returns an exit code of :mod:`airspring.pipeline` (module notes). A problem
     file that cannot be read or is invalid prints its error and returns
-    :data:`EXIT_BAD_INPUT`; nothing is written then.
+    :data:`EXIT_BAD_INPUT`; nothing is written then. So does a problem the identification
+    refuses before solving (a :class:`ProblemError`: e.g. ``kinematics = "small_angle"`` on
+    roads that roll the car beyond the small-angle range).
     """
     try:
         problem = load_full_car_problem(path)
@@ -45,6 +47,9 @@ def run_full_car_problem(path: str | Path, out_dir: str | Path, *, quiet: bool =
     out = Path(out_dir)
     try:
         result = identify_full_car(problem, seed, printer=None if quiet else printer)
+    except ProblemError as error:
+        printer(f"error: {' '.join(str(error).split())}")
+        return EXIT_BAD_INPUT
     except AirspringError as error:
         printer(f"error: {problem.source}: the full-car identification could not be built or solved: {error}")
         return EXIT_NOT_CONVERGED

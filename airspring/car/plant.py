@@ -74,7 +74,7 @@ def start_inputs(road: Any) -> np.ndarray:
 
 def passive_parameters(problem: FullCarProblem) -> dict[str, float]:
     """The passive full car's parameters (Table 2)."""
-    return full_car_parameters(problem.vehicle)
+    return full_car_parameters(problem.vehicle, kinematics=problem.kinematics)
 
 
 def air_parameters(problem: FullCarProblem, designs: Mapping[str, Mapping[str, float]], *,
@@ -82,7 +82,7 @@ def air_parameters(problem: FullCarProblem, designs: Mapping[str, Mapping[str, f
     """The air car's parameters at ``designs`` (an element's own parameters, GENSYS's coefficients,
     with ``parametrisation="coefficients"``)."""
     return full_car_parameters(problem.vehicle, front=problem.springs["front"], rear=problem.springs["rear"],
-                               designs=designs, parametrisation=parametrisation)
+                               designs=designs, parametrisation=parametrisation, kinematics=problem.kinematics)
 
 
 def _rest(model: Model, parameters: np.ndarray, inputs: np.ndarray) -> np.ndarray:

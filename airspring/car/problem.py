@@ -35,7 +35,7 @@ from typing import Any
 from airspring.car.roads import car_road
 from airspring.car.size import check_full_car_size
 from airspring.errors import AirspringError, ProblemError
-from airspring.physics.full_car import PASSIVE, axle_springs
+from airspring.physics.full_car import KINEMATICS, PASSIVE, axle_springs
 from airspring.physics.springs.base import AirSpring
 from airspring.physics.springs.registry import DEFAULT, element_class, names
 from airspring.problem.data import data_path, resolve_data
@@ -108,6 +108,10 @@ class FullCarProblem:
     output_weights : mapping
         Weight of each of :data:`OUTPUTS`; None: the inverse of the passive car's
         mean square of that output on each road.
+    kinematics : {"small_angle", "exact"}
+        The body kinematics of both cars (:func:`airspring.physics.full_car.build_full_car`);
+        with "small_angle" a problem whose passive car leaves the small-angle range is
+        refused (:func:`airspring.car.kinematics.check_small_angles`).
     """
 
     vehicle: Any
@@ -128,8 +132,12 @@ class FullCarProblem:
     seed_problem: Path | None = None
     source: str = "<full-car problem>"
     title: str = ""
+    kinematics: str = "small_angle"
 
     def __post_init__(self) -> None:
+        if self.kinematics not in KINEMATICS:
+            raise ProblemError(f"kinematics in {self.source} must be one of {', '.join(map(repr, KINEMATICS))}; "
+                               f"got {self.kinematics!r}")
         for name, cls in _SETTINGS.items():
             object.__setattr__(self, name, coerce(cls, getattr(self, name), source=self.source, error=ProblemError))
         for axle in FULL_CAR_AXLES:
@@ -222,6 +230,10 @@ def full_car_section(front: type[AirSpring], rear: type[AirSpring]) -> Section:
             Field("title", "", "One line saying what the problem is.", kind=str, default=""),
             Field("horizon", "s", "Duration of every road.", default=4.0, minimum=0.0, maximum=3600.0,
                   exclusive_minimum=True),
+            Field("kinematics", "", "The body's pitch and roll in both cars: 'small_angle' (linear corner heights; a "
+                  "problem whose passive car leaves that range by more than validation.max_gap is refused) or "
+                  "'exact' (rotations; uses the vehicle's yaw_inertia).", kind=str, default="small_angle",
+                  choices=KINEMATICS),
         ),
         (
             Section("vehicle", "The full car whose passive body response is the target.", (
@@ -395,6 +407,7 @@ def load_full_car_problem(path: str | Path | None = None) -> FullCarProblem:
         seed_problem=seed_problem,
         source=source,
         title=values["title"],
+        kinematics=values["kinematics"],
         **{name: from_table(cls, values[name]) for name, cls in _SETTINGS.items()},
     )
     sample_step = problem.validation.sample_step

@@ -30,7 +30,8 @@ def estimate_full_car_size(problem: Any, *, parametrisation: str = "coefficients
     (:func:`~airspring.car.identification.identify_full_car`'s default: the coefficients).
     """
     model = build_full_car(front=problem.springs["front"], rear=problem.springs["rear"],
-                           constants=problem.constants, smoothing="smooth", parametrisation=parametrisation)
+                           constants=problem.constants, smoothing="smooth", parametrisation=parametrisation,
+                           kinematics=getattr(problem, "kinematics", "small_angle"))
     n_x, degree, n_theta = model.n_states, problem.mesh.degree, len(problem.design_names)
     # carried per interval: a reduced element's parameters (GENSYS's four coefficients, in the coefficient
     # parametrisation), else its design
