@@ -313,7 +313,10 @@ def test_the_quarter_car_seed_starts_both_axles(tmp_path):
     quarter = tmp_path / "quarter.toml"
     quarter.write_text(data_path("problems", "paper").read_text().replace("horizon = 20.0", "horizon = 2.0", 1))
     path = _variant(tmp_path, 'quarter_car = ""', 'quarter_car = "quarter.toml"')
-    path.write_text(path.read_text().replace("horizon = 4.0", "horizon = 0.5", 1))
+    # 1 s: on 0.5 s the 12 design parameters are barely determined (the small-angle car took 128
+    # iterations there, Gauss-Newton failing first); with the file's exact kinematics Ipopt did not
+    # converge there in 500, and converges in 29 on 1 s
+    path.write_text(path.read_text().replace("horizon = 4.0", "horizon = 1.0", 1))
     problem = load_full_car_problem(path)
     assert problem.seed_problem == quarter
     reference = airspring.identify(airspring.load_problem(quarter))
