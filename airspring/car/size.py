@@ -31,7 +31,7 @@ def estimate_full_car_size(problem: Any, *, parametrisation: str = "coefficients
     """
     model = build_full_car(front=problem.springs["front"], rear=problem.springs["rear"],
                            constants=problem.constants, smoothing="smooth", parametrisation=parametrisation,
-                           symmetric=problem.symmetric)
+                           symmetric=problem.symmetric, kinematics=problem.kinematics)
     n_x, degree, n_theta = model.n_states, problem.mesh.degree, len(problem.design_names)
     # carried per interval: a reduced element's parameters (GENSYS's four coefficients, in the coefficient
     # parametrisation), else its design
