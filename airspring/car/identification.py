@@ -46,8 +46,10 @@ FullCarResult = FitResult
 CarRoadFit = SegmentFit
 
 
-def full_car_models(problem: FullCarProblem, *, parametrisation: str = "design") -> tuple[Model, Model]:
-    """The passive car (exact: its target is marched, never smoothed) and the smooth air car the NLP collocates.
+def full_car_models(problem: FullCarProblem, *, parametrisation: str = "design",
+                    smoothing: str = "smooth") -> tuple[Model, Model]:
+    """The passive car (exact: its target is marched, never smoothed) and the smooth air car the NLP collocates
+    (``smoothing="exact"``: the exact air car, as the exported simulators integrate it).
 
     ``parametrisation="coefficients"`` builds a GENSYS axle in its four response coefficients
     (:func:`airspring.physics.full_car.build_full_car`), as :func:`identify_full_car` collocates it;
@@ -56,7 +58,7 @@ def full_car_models(problem: FullCarProblem, *, parametrisation: str = "design")
 
     passive = build_full_car(problem.vehicle, smoothing="exact")
     air = build_full_car(problem.vehicle, front=problem.springs["front"], rear=problem.springs["rear"],
-                         constants=problem.constants, smoothing="smooth", eps=problem.eps_schedule[-1],
+                         constants=problem.constants, smoothing=smoothing, eps=problem.eps_schedule[-1],
                          parametrisation=parametrisation)
     return passive, air
 

@@ -37,7 +37,8 @@ from airspring.errors import ParameterError, SolveError
 from airspring.physics.model import Model
 from airspring.registry import FULL_CAR_BODY_RATES, FULL_CAR_BODY_STATES
 
-__all__ = ["FullCarTrajectory", "simulate_full_car", "static_equilibrium", "road_inputs"]
+__all__ = ["FullCarTrajectory", "simulate_full_car", "static_equilibrium", "rest_function", "road_inputs",
+           "chain_states", "grid_inputs", "outputs_on_grid", "integration_options"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,21 +80,29 @@ def road_inputs(model: Model, road: CarRoad, times: np.ndarray, *, side: str = "
     return np.vstack([rows[n] for n in model.inputs])
 
 
-def static_equilibrium(model: Model, parameters: Mapping[str, float], heights: Sequence[float]) -> np.ndarray:
-    """The state at rest on constant corner road heights (m, corner order): every velocity zero.
-
-    Solved by Newton's method (``casadi.rootfinder``) for the body's and wheels'
-    positions, from the car standing on the heights' mean, each air corner's
-    internal states at its element's rest state at the corner's deflection
-    (:attr:`~airspring.physics.full_car.FullCarModel.internal_rest`: any element,
-    whatever its states); a failure raises :class:`SolveError`.
-    """
-    heights = np.asarray(heights, dtype=float).ravel()
-    if heights.size != len(CORNERS) or not np.all(np.isfinite(heights)):
+def _checked_heights(heights: Sequence[float]) -> np.ndarray:
+    values = np.asarray(heights, dtype=float).ravel()
+    if values.size != len(CORNERS) or not np.all(np.isfinite(values)):
         raise ParameterError(f"heights must be {len(CORNERS)} finite road heights (m); got {heights!r}")
-    p = model.parameter_vector(parameters)
+    return values
+
+
+def rest_function(model: Model, heights: Sequence[float]) -> ca.Function:
+    """``p -> x``: the state at rest on constant corner road heights (m, corner order), every velocity zero.
+
+    A CasADi Function of the model's parameter vector, so it can be called with numbers
+    (:func:`static_equilibrium`) or symbols (the exported simulators and identification,
+    :mod:`airspring.export.full_car_simulators`). On equal heights the state does not depend on
+    ``p`` (:meth:`~airspring.physics.full_car.FullCarModel.initial_state`); otherwise Newton's
+    method (``casadi.rootfinder``, ``error_on_fail``) for the body's and wheels' positions, from
+    the car standing on the heights' mean, each air corner's internal states at its element's rest
+    state at the corner's deflection (:attr:`~airspring.physics.full_car.FullCarModel.internal_rest`:
+    any element, whatever its states).
+    """
+    heights = _checked_heights(heights)
+    p = type(model.p).sym("p", model.p.shape[0])
     if np.all(heights == heights[0]):
-        return model.initial_state(float(heights[0]))
+        return ca.Function("full_car_rest", [p], [ca.DM(model.initial_state(float(heights[0])))], ["p"], ["x"])
     guess = model.initial_state(float(heights.mean()))
     for k, corner in enumerate(CORNERS):
         guess[model.state_index(f"wheel_displacement_{corner}")] = heights[k]
@@ -103,32 +112,43 @@ def static_equilibrium(model: Model, parameters: Mapping[str, float], heights: S
     velocities = [model.state_index(n) for n in (*FULL_CAR_BODY_RATES, *(f"wheel_velocity_{c}" for c in CORNERS))]
     internal = [i for i in range(model.n_states) if i not in positions and i not in velocities]
     unknown = ca.SX.sym("positions", len(positions))
+    parameters = ca.SX.sym("p", model.p.shape[0])
     state = ca.SX.zeros(model.n_states)
     for n, i in enumerate(positions):
         state[i] = unknown[n]
     if internal:
         rest = ca.Function("internal_rest", [model.x, model.p], [model.internal_rest])
-        internal_state = rest(state, ca.DM(p))
+        internal_state = rest(state, parameters)
         for n, i in enumerate(internal):
             state[i] = internal_state[n]
     named = {f"road_displacement_{c}": heights[k] for k, c in enumerate(CORNERS)}
     u = ca.DM([named.get(n, 0.0) for n in model.inputs])  # every rate zero
-    residual = model.rhs(state, u, p)[velocities]
-    solver = ca.rootfinder("full_car_rest", "newton", ca.Function("rest", [unknown], [residual]),
+    residual = model.rhs(state, u, parameters)[velocities]
+    solver = ca.rootfinder("full_car_rest_newton", "newton",
+                           ca.Function("rest", [unknown, parameters], [residual]),
                            {"abstol": 1e-13, "max_iter": 100, "error_on_fail": True})
+    to_state = ca.Function("rest_state", [unknown, parameters], [state])
+    return ca.Function("full_car_rest", [p], [to_state(solver(ca.DM(guess[positions]), p), p)], ["p"], ["x"])
+
+
+def static_equilibrium(model: Model, parameters: Mapping[str, float], heights: Sequence[float]) -> np.ndarray:
+    """The state at rest on constant corner road heights (m, corner order): every velocity zero.
+
+    :func:`rest_function` with numbers; a failure of Newton's method raises :class:`SolveError`.
+    """
+    heights = _checked_heights(heights)
+    p = model.parameter_vector(parameters)
     try:
-        solution = np.array(solver(guess[positions])).ravel()
+        return np.array(rest_function(model, heights)(p)).ravel()
     except RuntimeError as error:
         raise SolveError(f"{model.name}: Newton found no static equilibrium on heights {heights}: {error}") from error
-    x = np.array(ca.Function("rest_state", [unknown], [state])(solution)).ravel()
-    return x
 
 
 class _Stretches:
     """CVODES integrators for the smooth stretches (module notes); affine ones shared."""
 
-    def __init__(self, model: Model, road: CarRoad, p: np.ndarray, options: Mapping[str, Any]) -> None:
-        self.model, self.road, self.p, self.options = model, road, ca.DM(p), dict(options)
+    def __init__(self, model: Model, road: CarRoad, p: Any, options: Mapping[str, Any]) -> None:
+        self.model, self.road, self.p, self.options = model, road, p, dict(options)
         self.affine: dict[tuple[float, ...], ca.Function] = {}
         self.t = ca.SX.sym("t")
 
@@ -156,7 +176,7 @@ class _Stretches:
             named[f"road_displacement_{corner}"], named[f"road_rate_{corner}"] = corners[k]
         return ca.vertcat(*[named[n] for n in self.model.inputs])
 
-    def __call__(self, state: np.ndarray, t_a: float, grid: list[float]) -> np.ndarray:
+    def __call__(self, state: Any, t_a: float, grid: list[float]) -> Any:
         corners = self._corner_expressions(t_a, grid[-1])
         u = self._u(corners)
         model, t = self.model, self.t
@@ -175,7 +195,7 @@ class _Stretches:
             dae = {"x": model.x, "p": model.p, "t": t, "ode": model.rhs(model.x, u, model.p)}
             integrator = ca.integrator(f"{model.name}_stretch", "cvodes", dae, t_a, grid, self.options)
             result = integrator(x0=state, p=self.p)["xf"]
-        return np.array(result)
+        return result
 
 
 def _time_grid(times: Sequence[float] | np.ndarray) -> np.ndarray:
@@ -183,6 +203,61 @@ def _time_grid(times: Sequence[float] | np.ndarray) -> np.ndarray:
     if grid.size < 2 or not np.all(np.isfinite(grid)) or np.any(np.diff(grid) <= 0) or grid[0] < 0:
         raise ParameterError("times must be at least two finite, strictly increasing values >= 0 s")
     return grid
+
+
+def integration_options(road: CarRoad, reltol: float, abstol: float) -> dict[str, Any]:
+    """CVODES's options on a car road: the package's defaults, the tolerances, the road's step limit."""
+    options = {**DEFAULT_TOLERANCES, "reltol": float(reltol), "abstol": float(abstol)}
+    if road.integration_step_limit:
+        options["max_step_size"] = road.integration_step_limit
+    return options
+
+
+def chain_states(model: Model, road: CarRoad, grid: np.ndarray, p: Any, state: Any, options: Mapping[str, Any]) -> Any:
+    """The states on ``grid`` (``n_x`` by ``n_times``) from ``state`` at ``grid[0]``: the road's smooth
+    stretches integrated by CVODES, joined by the jump map (module notes).
+
+    Numbers in (``p`` and ``state`` as arrays or DM), a DM out; symbols in (MX), an expression
+    out, the chain the exported simulators are made of
+    (:mod:`airspring.export.full_car_simulators`). At a grid time that is a jump the state just after it.
+    """
+    stretches = _Stretches(model, road, p, options)
+    jumps = {time: sizes for time, sizes in road.jumps(grid[0], grid[-1])}
+    blocks = [state]
+    for t_a, t_b in road.pieces(grid[0], grid[-1]):
+        inside = np.nonzero((grid > t_a) & (grid <= t_b))[0]
+        outputs_at = [float(grid[i]) for i in inside if grid[i] < t_b] + [t_b]
+        try:
+            values = stretches(state, t_a, outputs_at)
+        except RuntimeError as error:
+            raise SolveError(
+                f"CVODES failed for {model.name} on road {road.name!r} over [{t_a:g}, {t_b:g}] s: {error}"
+            ) from error
+        state = values[:, -1]
+        if t_b in jumps:
+            state = model.jump_function(state, jumps[t_b], p)
+        if inside.size:
+            on_jump = grid[inside[-1]] == t_b and t_b in jumps  # at a jump on the grid, the state after it
+            blocks += [values[:, : inside.size - 1], state if on_jump else values[:, inside.size - 1]]
+    return ca.horzcat(*blocks)
+
+
+def grid_inputs(model: Model, road: CarRoad, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The model's inputs ``u``, the corners' road displacements and rates on ``grid``, each the left
+    limit at the last time."""
+    u = road_inputs(model, road, grid)
+    u[:, -1] = road_inputs(model, road, grid[-1:], side="left")[:, 0]
+    z, v = road.displacement(grid), road.rate(grid)
+    z[:, -1] = road.displacement(grid[-1], side="left")[:, 0]
+    v[:, -1] = road.rate(grid[-1], side="left")[:, 0]
+    return u, z, v
+
+
+def outputs_on_grid(model: Model, samples: Any, u: np.ndarray, p: Any) -> list[Any]:
+    """The model's outputs at every column of ``samples`` (numbers or symbols), in ``model.outputs`` order."""
+    count = u.shape[1]
+    evaluated = model.output_function.map(count)(samples, ca.DM(u), ca.repmat(p, 1, count))
+    return list(evaluated) if isinstance(evaluated, (list, tuple)) else [evaluated]
 
 
 def simulate_full_car(
@@ -233,37 +308,10 @@ def simulate_full_car(
         if state.size != model.n_states or not np.all(np.isfinite(state)):
             raise ParameterError(f"start must have {model.n_states} finite entries ({', '.join(model.states)}); "
                                  f"got {state.size}")
-    options = {**DEFAULT_TOLERANCES, "reltol": float(reltol), "abstol": float(abstol)}
-    if road.integration_step_limit:
-        options["max_step_size"] = road.integration_step_limit
-    stretches = _Stretches(model, road, p, options)
-    jumps = {time: sizes for time, sizes in road.jumps(grid[0], grid[-1])}
-    samples = np.full((model.n_states, grid.size), np.nan)
-    samples[:, 0] = state
-    for t_a, t_b in road.pieces(grid[0], grid[-1]):
-        inside = np.nonzero((grid > t_a) & (grid <= t_b))[0]
-        outputs_at = [float(grid[i]) for i in inside if grid[i] < t_b] + [t_b]
-        try:
-            values = stretches(state, t_a, outputs_at)
-        except RuntimeError as error:
-            raise SolveError(
-                f"CVODES failed for {model.name} on road {road.name!r} over [{t_a:g}, {t_b:g}] s: {error}"
-            ) from error
-        state = values[:, -1]
-        if t_b in jumps:
-            state = np.array(model.jump_function(state, jumps[t_b], p)).ravel()
-        for j, i in enumerate(inside):
-            samples[:, i] = values[:, j]
-        if inside.size and grid[inside[-1]] == t_b and t_b in jumps:
-            samples[:, inside[-1]] = state  # at a jump on the grid, the state after it
-    u = road_inputs(model, road, grid)
-    u_end = road_inputs(model, road, grid[-1:], side="left")
-    u[:, -1] = u_end[:, 0]
-    evaluated = model.output_function.map(grid.size)(samples, u, ca.repmat(ca.DM(p), 1, grid.size))
-    evaluated = evaluated if isinstance(evaluated, (list, tuple)) else [evaluated]
-    z, v = road.displacement(grid), road.rate(grid)
-    z[:, -1] = road.displacement(grid[-1], side="left")[:, 0]
-    v[:, -1] = road.rate(grid[-1], side="left")[:, 0]
+    options = integration_options(road, reltol, abstol)
+    samples = np.array(chain_states(model, road, grid, ca.DM(p), ca.DM(state), options))
+    u, z, v = grid_inputs(model, road, grid)
+    evaluated = outputs_on_grid(model, samples, u, ca.DM(p))
     return FullCarTrajectory(
         time=grid,
         states={name: samples[i] for i, name in enumerate(model.states)},
