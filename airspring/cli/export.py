@@ -1,7 +1,9 @@
 """Command line: ``python -m airspring.export [PROBLEM.toml] [--out DIR] [--fmu [--fmu-only]]`` (``airspring export``).
 
 Writes the models, the GENSYS coefficient map, one-road simulators and the
-identification as CasADi functions with their manifest (:func:`airspring.export.export`).
+identification as CasADi functions with their manifest (:func:`airspring.export.export`);
+for a full-car problem (``model = "full_car"``) its full-car simulators and
+``full_car_identify``, with the full car's model functions in ``full_car/``.
 ``--fmu`` writes, in addition, the five FMI 2.0 FMUs of :func:`airspring.fmu.write_fmus`
 (the GENSYS and polytropic air springs as force elements, the passive, GENSYS-air and
 polytropic-air quarter cars) into the same folder; ``--fmu-only`` writes the FMUs
@@ -63,14 +65,13 @@ def _main(arguments: argparse.Namespace, guard: Guard) -> int:
     import math
 
     from airspring.errors import ExportError
-    from airspring.export.files import export
-    from airspring.problem.loader import load_problem
+    from airspring.export.files import export, is_full_car
 
     for option, value in (("--identification-horizon", arguments.identification_horizon),
                           ("--sample-step", arguments.sample_step)):
         if value is not None and not math.isfinite(value):
             raise ExportError(f"{option} must be a finite number of seconds; got {value}")
-    problem = load_problem(arguments.problem)
+    problem = _load(arguments.problem)
     horizon = arguments.identification_horizon
     if not 0 <= horizon:
         raise ExportError(f"--identification-horizon must be a number of seconds >= 0 (0: none); got {horizon:g}")
@@ -78,6 +79,9 @@ def _main(arguments: argparse.Namespace, guard: Guard) -> int:
     if step is not None and not 0 < step <= problem.horizon / 2:
         raise ExportError(f"--sample-step must be within (0, {problem.horizon / 2:g}] s (half the horizon); got {step:g}")
     fmu = arguments.fmu or arguments.fmu_only
+    if fmu and is_full_car(problem):
+        raise ExportError(f"{problem.source} is a full-car problem: the FMUs (--fmu, --fmu-only) are the quarter "
+                          "car's and its air springs'; export them from a quarter-car problem")
     if arguments.design is not None and not fmu:
         raise ExportError("--design sets the design of the FMUs: give it with --fmu or --fmu-only")
     if fmu:
@@ -107,6 +111,18 @@ def _main(arguments: argparse.Namespace, guard: Guard) -> int:
         for path in written.values():
             print(f"wrote {path} ({path.stat().st_size / 1e3:.0f} kB)")
     return EXIT_SUCCESS
+
+
+def _load(path: str | None) -> Any:
+    """The problem of a file: a full-car problem (``model = "full_car"``) or a quarter-car one."""
+    from airspring.car.problem import is_full_car_problem, load_full_car_problem
+    from airspring.errors import ProblemError
+    from airspring.problem.loader import load_problem
+    from airspring.problem.schema import load_toml
+
+    if path is not None and is_full_car_problem(load_toml(Path(path), error=ProblemError)):
+        return load_full_car_problem(path)
+    return load_problem(path)
 
 
 def _fmu_models(problem: Any) -> tuple[str, ...]:

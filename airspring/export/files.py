@@ -9,7 +9,10 @@ meaning of every input and output. The full car's model functions
 (:mod:`airspring.export.full_car`) are always written as the group
 ``full_car/``: a subfolder with its own ``manifest.json`` (the same format, so
 :func:`load_export` reads it) and C code ``airspring_full_car.c``; the top
-manifest lists it under ``groups``. The files need only ``casadi`` (and the
+manifest lists it under ``groups``. For a full-car problem
+(``model = "full_car"``) the top level holds its full-car simulators and its
+identification ``full_car_identify`` instead of the quarter car's functions,
+and ``full_car/`` the model functions of its elements. The files need only ``casadi`` (and the
 CasADi version that wrote them) to load; :func:`load_function` is the
 package's checked loader. The functions themselves are built by
 :mod:`airspring.export.functions`; docs/export.md lists them with their signatures.
@@ -23,7 +26,7 @@ import os
 from collections.abc import Callable, Mapping
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -31,12 +34,17 @@ import numpy as np
 from airspring import __version__
 from airspring.errors import ExportError
 from airspring.export.full_car import full_car_functions
+from airspring.export.full_car_identification import full_car_identification
+from airspring.export.full_car_simulators import full_car_simulators
 from airspring.export.functions import coefficient_map, generate_c, identification, model_functions
 from airspring.export.functions import simulators as sims
 from airspring.numerics import sample_grid
 from airspring.problem.loader import load_problem
 from airspring.problem.problem import Problem
 from airspring.storage import write_atomic
+
+if TYPE_CHECKING:
+    from airspring.car.problem import FullCarProblem
 
 __all__ = [
     "ExportError",
@@ -47,6 +55,7 @@ __all__ = [
     "MANIFEST_NAME",
     "C_BASENAME",
     "FULL_CAR_GROUP",
+    "is_full_car",
 ]
 
 MANIFEST_NAME = "manifest.json"
@@ -89,7 +98,7 @@ def _save(function: ca.Function, path: Path) -> None:
 
 
 def export(
-    problem: Problem | None,
+    problem: Problem | FullCarProblem | None,
     out: str | os.PathLike[str],
     *,
     identification_horizon: float = IDENTIFICATION_HORIZON,
@@ -102,8 +111,10 @@ def export(
 
     Parameters
     ----------
-    problem : airspring.problem.problem.Problem or None
-        None: the article's case (``problems/paper.toml``).
+    problem : airspring.problem.problem.Problem, airspring.car.problem.FullCarProblem or None
+        None: the article's case (``problems/paper.toml``). A full-car problem exports its
+        full-car simulators and ``full_car_identify`` (:mod:`airspring.export.full_car_simulators`,
+        :mod:`airspring.export.full_car_identification`) instead of the quarter car's functions.
     out : path
         Folder, created if needed; files of the same names are replaced and
         ``manifest.json`` is written last.
@@ -111,13 +122,14 @@ def export(
         Horizon (s) of the exported identification (at most the problem's);
         0 exports none.
     simulators : bool
-        Whether to export the one-road simulators.
+        Whether to export the one-road simulators (a full car's: ``full_car_<car>_simulate_<road>``).
     sample_step : float, optional
         Step (s) of the simulators' output grid; default the problem's
         ``validation.sample_step``, the grid the package validates on. Their
         files grow by about 0.5 MB per 1000 grid points.
     c_code : bool
-        Whether to generate C code of the model functions.
+        Whether to generate C code of the model functions (CasADi generates none for the
+        simulators' CVODES integrators nor for Ipopt).
     printer : callable, optional
         Receives one line per file written.
 
@@ -141,20 +153,27 @@ def export(
     (folder / MANIFEST_NAME).unlink(missing_ok=True)
     say = printer or (lambda line: None)
 
-    exported = model_functions(problem.spring, eps=float(problem.eps_schedule[-1]))
-    coefficients = coefficient_map(problem.spring)
-    if coefficients is not None:
-        exported.append(coefficients)
-    if simulators:
-        step = float(problem.validation.sample_step if sample_step is None else sample_step)
-        exported += sims(problem, sample_grid(problem.horizon, step))
-    if identification_horizon > 0:
-        exported.append(identification(problem, identification_horizon))
+    full_car = is_full_car(problem)
+    grid = sample_grid(problem.horizon, float(problem.validation.sample_step if sample_step is None else sample_step))
+    if full_car:  # the problem's simulators and identification here, its model functions in full_car/
+        exported = full_car_simulators(problem, grid) if simulators else []
+        if identification_horizon > 0:
+            exported.append(full_car_identification(problem, identification_horizon))
+    else:
+        exported = model_functions(problem.spring, eps=float(problem.eps_schedule[-1]))
+        coefficients = coefficient_map(problem.spring)
+        if coefficients is not None:
+            exported.append(coefficients)
+        if simulators:
+            exported += sims(problem, grid)
+        if identification_horizon > 0:
+            exported.append(identification(problem, identification_horizon))
     functions, c_record = _write_functions(folder, exported, c_code, C_BASENAME, say)
     manifest: dict[str, Any] = {
         **_header(),
-        "problem": {"source": problem.source, "title": problem.title, "horizon": problem.horizon,
-                    "roads": [c.name for c in problem.roads], "checks": [r.name for r in problem.checks]},
+        "problem": {"source": problem.source, "title": problem.title, "model": "full_car" if full_car else "quarter_car",
+                    "horizon": problem.horizon, "roads": [c.name for c in problem.roads],
+                    "checks": [r.name for r in problem.checks]},
         "functions": functions,
     }
     if c_record:
@@ -198,7 +217,7 @@ def _write_functions(
             "c_code": f"{basename}.c" if (c_code and item.c_code) else None,
         }
         say(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
-    if not c_code:
+    if not c_code or not any(item.c_code for item in exported):  # a full-car problem's simulators have none
         return functions, None
 
     names = [item.name for item in exported if item.c_code]
@@ -229,7 +248,7 @@ def _write_full_car_group(
     for stale in group.glob("*.partial"):
         stale.unlink(missing_ok=True)
     (group / MANIFEST_NAME).unlink(missing_ok=True)
-    exported = full_car_functions(problem.constants, eps=float(problem.eps_schedule[-1]), springs=(problem.spring.name,))
+    exported = full_car_functions(problem.constants, eps=float(problem.eps_schedule[-1]), springs=_spring_names(problem))
     functions, c_record = _write_functions(group, exported, c_code, FULL_CAR_C_BASENAME, say)
     manifest: dict[str, Any] = {
         **_header(),
@@ -248,6 +267,20 @@ def _write_full_car_group(
         "sha256": _sha256(group / MANIFEST_NAME),
         "functions": list(functions),
     }
+
+
+def is_full_car(problem: Any) -> bool:
+    """Whether ``problem`` is a full-car problem (:class:`~airspring.car.problem.FullCarProblem`)."""
+    from airspring.car.problem import FullCarProblem
+
+    return isinstance(problem, FullCarProblem)
+
+
+def _spring_names(problem: Any) -> tuple[str, ...]:
+    """The air-spring elements of a problem: the quarter car's one, a full car's on its air axles."""
+    if is_full_car(problem):
+        return tuple(dict.fromkeys(problem.springs[p].name for p in problem.air_axles))
+    return (problem.spring.name,)
 
 
 # -- reading -----------------------------------------------------------------

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,13 +37,15 @@ import numpy as np
 from airspring.analysis.chain import RoadShape, simulator_function
 from airspring.errors import ProblemError
 from airspring.fit.continuation import WARM_START_OPTIONS
-from airspring.fit.identification import continuation, models, solver_options
+from airspring.fit.continuation import solver_options as plant_solver_options
+from airspring.fit.identification import continuation, models
 from airspring.fit.quarter_car import QuarterCarPlant, symbolic_targets
 from airspring.fit.transcription import Transcription
 from airspring.physics.quarter_car import build_passive_quarter_car, build_quarter_car
 from airspring.physics.springs.base import AirSpring
 from airspring.problem.problem import Problem
 from airspring.registry import CONSTANTS, PASSIVE_PARAMETERS, QUANTITIES, VEHICLE_PARAMETERS
+from airspring.settings import SolverSettings
 
 __all__ = [
     "Exported",
@@ -51,6 +53,7 @@ __all__ = [
     "coefficient_map",
     "simulators",
     "identification_function",
+    "symbolic_continuation",
     "identification",
     "generate_c",
     "describe",
@@ -277,6 +280,44 @@ def simulators(problem: Problem, times: np.ndarray) -> list[Exported]:
     return result
 
 
+def symbolic_continuation(stages: Sequence[Any], level_of: Callable[[Any], Transcription],
+                          start_of: Callable[[Transcription, Mapping[str, Any], Any], dict[str, Any]],
+                          solver: SolverSettings, design: Mapping[str, Any], name: str) -> dict[str, Any]:
+    """The continuation of :func:`airspring.fit.continuation.run_plan` with symbols: every stage's
+    transcription (``level_of(stage)``) started at the design so far (``start_of(level, design,
+    stage)``: :meth:`~airspring.fit.transcription.Transcription.start` with symbols), Ipopt called
+    symbolically at the stage's first width, then warm-started (primal and dual) at each further
+    width, the next stage from the last one's design. A failed solve raises when the Function is
+    called (``error_on_fail``). Shared by the quarter car's and the full car's exported identification.
+
+    Returns the last ``solution`` (nlpsol's outputs), its ``parameters`` (``[eps, fixed]``), the
+    ``design`` found (by the plant's design names), the ``levels``, and per stage the marches'
+    ``residuals`` and the start's ``infeasibilities``.
+    """
+    residuals, infeasibilities, levels = [], [], []
+    solution, final_parameters = None, None
+    for stage in stages:
+        level = level_of(stage)
+        levels.append(level)
+        start = start_of(level, design, stage)
+        residuals.append(start["residual"])
+        infeasibilities.append(ca.norm_inf(level.constraint_function(start["x0"], start["p"])))
+        bounds = {"lbx": start["lbx"], "ubx": start["ubx"], "lbg": ca.DM(level.lbg), "ubg": ca.DM(level.ubg)}
+        options = plant_solver_options(solver, level, error_on_fail=True)
+        label = f"{name}_{stage.label}"
+        solution = ca.nlpsol(f"{label}_ipopt", "ipopt", level.nlp, options)(x0=start["x0"], p=start["p"], **bounds)
+        if len(stage.widths) > 1:
+            warm_options = {**options, "ipopt": {**options["ipopt"], **WARM_START_OPTIONS}}
+            warm = ca.nlpsol(f"{label}_ipopt_warm", "ipopt", level.nlp, warm_options)
+            for width in stage.widths[1:]:
+                previous = {"x0": solution["x"], "lam_x0": solution["lam_x"], "lam_g0": solution["lam_g"]}
+                solution = warm(**previous, p=ca.vertcat(width, start["fixed"]), **bounds)
+        design = level.plant.design_of(solution["x"][: level.n_theta])
+        final_parameters = ca.vertcat(stage.widths[-1], start["fixed"])
+    return {"solution": solution, "parameters": final_parameters, "design": design, "levels": levels,
+            "residuals": residuals, "infeasibilities": infeasibilities}
+
+
 def identification_function(problem: Problem, *, name: str = "identify") -> tuple[ca.Function, dict]:
     """The identification of ``problem`` as one CasADi Function.
 
@@ -301,28 +342,18 @@ def identification_function(problem: Problem, *, name: str = "identify") -> tupl
     passive_parameters = ca.MX.sym("passive_parameters", len(PASSIVE_PARAMETERS))
     initial_design = ca.MX.sym("initial_design", len(names))
     vehicle = ca.vertcat(*[passive_parameters[PASSIVE_PARAMETERS.index(v)] for v in VEHICLE_PARAMETERS])
-    design = {d: initial_design[i] for i, d in enumerate(names)}
-    residuals, infeasibilities, levels = [], [], []
-    for stage in plan:
-        plant = QuarterCarPlant(problem, *cars)
-        level = Transcription(plant, intervals_per_second=stage.intervals_per_second)
-        levels.append(level)
-        targets = symbolic_targets(plant, level.segments, passive_parameters, stage.widths[0])
-        start = level.start(design, eps=stage.widths[0], fixed=vehicle, targets=targets)
-        residuals.append(start["residual"])
-        infeasibilities.append(ca.norm_inf(level.constraint_function(start["x0"], start["p"])))
-        bounds = {"lbx": start["lbx"], "ubx": start["ubx"], "lbg": 0, "ubg": 0}
-        options = solver_options(problem, level, error_on_fail=True)
-        label = f"{name}_{stage.label}"
-        solution = ca.nlpsol(f"{label}_ipopt", "ipopt", level.nlp, options)(x0=start["x0"], p=start["p"], **bounds)
-        if len(stage.widths) > 1:
-            warm_options = {**options, "ipopt": {**options["ipopt"], **WARM_START_OPTIONS}}
-            warm = ca.nlpsol(f"{label}_ipopt_warm", "ipopt", level.nlp, warm_options)
-            for width in stage.widths[1:]:
-                previous = {"x0": solution["x"], "lam_x0": solution["lam_x"], "lam_g0": solution["lam_g"]}
-                solution = warm(**previous, p=ca.vertcat(width, start["fixed"]), **bounds)
-        design = problem.design.from_unit(solution["x"][: len(names)])
-        final_parameters = ca.vertcat(stage.widths[-1], start["fixed"])
+
+    def level_of(stage: Any) -> Transcription:
+        return Transcription(QuarterCarPlant(problem, *cars), intervals_per_second=stage.intervals_per_second)
+
+    def start_of(level: Transcription, design: Mapping[str, Any], stage: Any) -> dict[str, Any]:
+        targets = symbolic_targets(level.plant, level.segments, passive_parameters, stage.widths[0])
+        return level.start(design, eps=stage.widths[0], fixed=vehicle, targets=targets)
+
+    solved = symbolic_continuation(plan, level_of, start_of, problem.solver,
+                                   {d: initial_design[i] for i, d in enumerate(names)}, name)
+    design, solution, levels = solved["design"], solved["solution"], solved["levels"]
+    final_parameters, residuals, infeasibilities = solved["parameters"], solved["residuals"], solved["infeasibilities"]
     final_level, final = levels[-1], solution["x"]
     result_coefficients = problem.spring.coefficient_expressions(design)
     outputs = {

@@ -36,6 +36,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from airspring.fit.collocation import Mesh
@@ -165,6 +166,11 @@ class Plant:
     def carried_scale(self, theta: np.ndarray) -> np.ndarray:
         """The carried parameters' scales at a starting design (the values themselves by default)."""
         return np.abs(np.array(self.carried(theta), dtype=float).ravel())
+
+    def symbolic_carried_scale(self, carried: Any) -> Any:
+        """:meth:`carried_scale` of symbolic carried parameters (the export's start): their magnitudes
+        by default; a plant whose numeric scale is not the magnitudes overrides both."""
+        return ca.fabs(carried)
 
     def model_parameters(self, carried: Any, fixed: Any, n: int) -> Any:
         """The model's parameters, ``n_p`` by ``n`` (one column per interval), from the carried

@@ -110,13 +110,7 @@ class QuarterCarPlant(Plant):
         return self.problem.design.to_unit(design)
 
     def theta_of_symbolic(self, design: Mapping[str, Any]) -> Any:
-        space = self.problem.design
-        lower = ca.DM([space.lower[d] for d in space.names])
-        upper = ca.DM([space.upper[d] for d in space.names])
-        vector = ca.vertcat(*[design[d] for d in space.names])
-        if space.scaling == "log":
-            return ca.log(vector / lower) / ca.log(upper / lower)
-        return (vector - lower) / (upper - lower)
+        return self.problem.design.to_unit_symbolic(design)
 
     def carried(self, theta: Any) -> Any:
         values = self.spring.parameters_of(self.design_of(theta))

@@ -346,7 +346,7 @@ class Transcription:
             fixed = ca.DM(plant.fixed_values())
             carried_scale = ca.DM(plant.carried_scale(theta))
         else:
-            carried_scale = ca.fabs(carried)
+            carried_scale = plant.symbolic_carried_scale(carried)
         if marches is not None and (symbolic or len(marches) != len(self.segments) or any(
                 m[0].shape != (model.n_states, s.mesh.n_intervals) for m, s in zip(marches, self.segments))):
             raise ProblemError("Transcription.start: the marches given are not of this transcription's segments (roads or "

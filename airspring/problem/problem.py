@@ -15,6 +15,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from airspring.errors import AirspringError, ProblemError
@@ -248,6 +249,15 @@ class DesignSpace:
         value = np.array([design[n] for n in self.names], dtype=float)
         if self.scaling == "log":
             return np.log(value / low) / np.log(high / low)
+        return (value - low) / (high - low)
+
+    def to_unit_symbolic(self, design: Mapping[str, Any]) -> Any:
+        """:meth:`to_unit` of CasADi values (the export's symbolic design): a column."""
+        low = ca.DM([self.lower[n] for n in self.names])
+        high = ca.DM([self.upper[n] for n in self.names])
+        value = ca.vertcat(*[design[n] for n in self.names])
+        if self.scaling == "log":
+            return ca.log(value / low) / ca.log(high / low)
         return (value - low) / (high - low)
 
     def from_unit(self, theta: Any) -> dict[str, Any]:
