@@ -41,7 +41,7 @@ from airspring.car.identification import full_car_models
 from airspring.car.plant import FullCarPlant, start_inputs
 from airspring.car.simulate import rest_function
 from airspring.export.full_car_simulators import problem_design
-from airspring.export.functions import Exported, describe, element, symbolic_continuation
+from airspring.export.functions import Exported, describe, element, identification_settings, symbolic_continuation
 from airspring.fit.continuation import mesh_plan
 from airspring.fit.plant import Segment
 from airspring.fit.transcription import Transcription
@@ -102,16 +102,9 @@ def full_car_identification_function(problem: Any, *, name: str = "full_car_iden
                            {"default_in": [math.nan]})
     terms = [(segment.name, term) for segment in final_level.segments for term in segment.terms]
     settings = {
-        "roads": [c.name for c in problem.roads],
-        "weights": [c.weight for c in problem.roads],
+        **identification_settings(problem, plan, final_level),
         "terms": [{"road": road, "output": term.name, "weight": term.weight, "passive_mean_square": term.mean_square}
                   for road, term in terms],
-        "horizon": problem.horizon,
-        "stages": [{"mesh": s.label, "intervals_per_second": s.intervals_per_second, "eps": list(s.widths)} for s in plan],
-        "degree": final_level.degree,
-        "scheme": final_level.segments[0].mesh.scheme.name,
-        "n_variables": final_level.n_x_nlp,
-        "n_constraints": final_level.n_g,
         "hessian": problem.solver.hessian,
         "max_iter": problem.solver.max_iter,
         "tol": problem.solver.tol,

@@ -54,6 +54,7 @@ __all__ = [
     "simulators",
     "identification_function",
     "symbolic_continuation",
+    "identification_settings",
     "identification",
     "generate_c",
     "describe",
@@ -312,10 +313,26 @@ def symbolic_continuation(stages: Sequence[Any], level_of: Callable[[Any], Trans
             for width in stage.widths[1:]:
                 previous = {"x0": solution["x"], "lam_x0": solution["lam_x"], "lam_g0": solution["lam_g"]}
                 solution = warm(**previous, p=ca.vertcat(width, start["fixed"]), **bounds)
-        design = level.plant.design_of(solution["x"][: level.n_theta])
+        # clipped into the box, as the package reads a solution (Ipopt may relax a bound by bound_relax_factor)
+        design = level.plant.design_of(ca.fmin(ca.fmax(solution["x"][: level.n_theta], 0), 1))
         final_parameters = ca.vertcat(stage.widths[-1], start["fixed"])
     return {"solution": solution, "parameters": final_parameters, "design": design, "levels": levels,
             "residuals": residuals, "infeasibilities": infeasibilities}
+
+
+def identification_settings(problem: Any, plan: Sequence[Any], level: Transcription) -> dict[str, Any]:
+    """What the manifest records of an exported identification, any plant: roads, weights, horizon,
+    stages, the final mesh's scheme and the NLP's size."""
+    return {
+        "roads": [c.name for c in problem.roads],
+        "weights": [c.weight for c in problem.roads],
+        "horizon": problem.horizon,
+        "stages": [{"mesh": s.label, "intervals_per_second": s.intervals_per_second, "eps": list(s.widths)} for s in plan],
+        "degree": level.degree,
+        "scheme": level.segments[0].mesh.scheme.name,
+        "n_variables": level.n_x_nlp,
+        "n_constraints": level.n_g,
+    }
 
 
 def identification_function(problem: Problem, *, name: str = "identify") -> tuple[ca.Function, dict]:
@@ -370,14 +387,7 @@ def identification_function(problem: Problem, *, name: str = "identify") -> tupl
         list(outputs), {"default_in": [_NAN, _NAN]},
     )
     settings = {
-        "roads": [c.name for c in problem.roads],
-        "weights": [c.weight for c in problem.roads],
-        "horizon": problem.horizon,
-        "stages": [{"mesh": s.label, "intervals_per_second": s.intervals_per_second, "eps": list(s.widths)} for s in plan],
-        "degree": final_level.degree,
-        "scheme": final_level.segments[0].mesh.scheme.name,
-        "n_variables": final_level.n_x_nlp,
-        "n_constraints": final_level.n_g,
+        **identification_settings(problem, plan, final_level),
         "bounds": {d: [problem.design.lower[d], problem.design.upper[d]] for d in names},
         "air_spring": problem.spring.name,
         "coefficient_names": list(result_coefficients),
