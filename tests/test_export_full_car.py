@@ -13,6 +13,7 @@ import json
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -249,3 +250,17 @@ def test_command_line_refuses_fmus_of_a_full_car_problem(tmp_path, capsys):
     assert code == 2
     error = capsys.readouterr().err
     assert "full-car problem" in error and "--fmu" in error and len(error.strip().splitlines()) == 1
+
+
+def test_docs_example_runs_without_airspring(folder, problem, identified, tmp_path):
+    """docs/export.md's full-car example (its ``py`` block) on the tests' export, in ``python -I``."""
+    text = (Path(__file__).parents[1] / "docs" / "export.md").read_text()
+    (example,) = [part.split("```", 1)[0] for part in text.split("```py\n")[1:]]
+    (tmp_path / "exported_full_car").symlink_to(folder, target_is_directory=True)
+    script = example + "\nimport sys\nassert not any(m.split('.')[0] == 'airspring' for m in sys.modules)\n"
+    run = subprocess.run([sys.executable, "-I", "-c", script], capture_output=True, text=True, timeout=120,
+                         cwd=tmp_path)
+    assert run.returncode == 0, run.stderr[-2000:]
+    first, second = run.stdout.strip().splitlines()
+    assert first == f"({len(full_car_models(problem)[1].states)}, {int(round(HORIZON / 0.005)) + 1}) True"
+    assert float(second.rsplit(" ", 1)[1]) == pytest.approx(identified.fun, rel=1e-9)
