@@ -37,8 +37,10 @@ class _Parser(argparse.ArgumentParser):
 
 def _parser(prog: str) -> argparse.ArgumentParser:
     parser = _Parser(prog=prog, description="Write the models, the GENSYS coefficient map, one-road "
-                     "simulators and the identification as CasADi functions, plus C code of the models.")
-    parser.add_argument("problem", nargs="?", help="problem file (TOML); default: the article's case, problems/paper.toml")
+                     "simulators and the identification as CasADi functions, plus C code of the models; "
+                     "for a full-car problem its full-car simulators and full_car_identify.")
+    parser.add_argument("problem", nargs="?", help="problem file (TOML), quarter-car or full-car (model = \"full_car\"); default: the "
+                        "article's case, problems/paper.toml")
     parser.add_argument("--out", type=Path, help="output folder (default: a new folder runs/export-<timestamp>/)")
     parser.add_argument("--identification-horizon", type=float, default=IDENTIFICATION_HORIZON, metavar="SECONDS",
                         help=f"horizon of the exported identification (default {IDENTIFICATION_HORIZON:g} s; 0: none)")

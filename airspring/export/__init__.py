@@ -1,7 +1,9 @@
 """Exported CasADi functions: build them (:mod:`.functions`), write and load them (:mod:`.files`).
 
 ``python -m airspring.export`` (or ``airspring export``) writes them for a problem;
-the full car's model functions (:mod:`.full_car`) go into the ``full_car/`` group.
+the full car's model functions (:mod:`.full_car`) go into the ``full_car/`` group. A full-car
+problem's export holds its simulators (:mod:`.full_car_simulators`) and its identification
+(:mod:`.full_car_identification`) at the top level.
 """
 
 from airspring.export.files import (
