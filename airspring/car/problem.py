@@ -15,8 +15,8 @@ starts both axles instead), ``[track]`` (the speed and the right track's phase e
 entry gets unless it gives its own), ``[[roads]]`` and ``[[checks]]`` (road
 tables as :func:`airspring.car.roads.car_road` reads them, plus ``weight`` for
 a fitted road), ``[outputs]`` (the weight of heave, pitch and roll), and the
-quarter car's ``[mesh]``, ``[smoothing]``, ``[solver]``, ``[validation]`` and
-``[limits]`` (:mod:`airspring.settings`).
+quarter car's ``[mesh]``, ``[smoothing]``, ``[solver]``, ``[validation]``,
+``[limits]`` and ``[multistart]`` (:mod:`airspring.settings`).
 
 Output weights: an output whose weight is not given gets, on every road, the
 inverse of the passive car's mean square of that output on that road, so the
@@ -47,6 +47,7 @@ from airspring.registry import FULL_CAR_AXLES
 from airspring.settings import (
     LimitSettings,
     MeshSettings,
+    MultistartSettings,
     SmoothingSettings,
     SolverSettings,
     ValidationSettings,
@@ -70,7 +71,7 @@ OUTPUTS = ("body_heave", "body_pitch", "body_roll")
 _NOT_EXCITED = 1e-12
 _PERIODIC = ("sine", "square", "sawtooth")
 _SETTINGS = {"mesh": MeshSettings, "smoothing": SmoothingSettings, "solver": SolverSettings,
-             "validation": ValidationSettings, "limits": LimitSettings}
+             "validation": ValidationSettings, "limits": LimitSettings, "multistart": MultistartSettings}
 
 
 def is_full_car_problem(document: Any) -> bool:
@@ -123,6 +124,8 @@ class FullCarProblem:
     solver: SolverSettings = field(default_factory=SolverSettings)
     validation: ValidationSettings = field(default_factory=ValidationSettings)
     limits: LimitSettings = field(default_factory=LimitSettings)
+    #: How each start of a multistart explores (``--starts N``, :mod:`airspring.car.multistart`).
+    multistart: MultistartSettings = field(default_factory=MultistartSettings)
     #: A quarter-car problem file whose identified design starts both air axles (``[start] quarter_car``);
     #: None: the ``[design]`` initial guesses.
     seed_problem: Path | None = None

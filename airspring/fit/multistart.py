@@ -14,6 +14,12 @@ best start of each of the best clusters is then refined by the full
 identification (final mesh, every smoothing width), and the best refined
 optimum is the answer.
 
+What is fitted is a problem's *kind* (:func:`fit_kind`): a small object that says
+how a start is drawn from the box, solved, and described (:class:`QuarterCarFit`
+here, the full car's :class:`airspring.car.multistart.FullCarFit`), so both cars
+share this one engine: the same exploration, accounting, clustering, refinement,
+files and resume.
+
 Every finished start is written to ``<folder>/starts/start_NNN.json`` as it
 finishes, so an interrupted run keeps them and ``resume`` skips them. When the
 run starts, its settings (starts, seed, refine, the problem file and the
@@ -47,6 +53,10 @@ from airspring.problem.problem import Problem
 from airspring.storage import NOTE_SUFFIX, dumps_strict, loads_strict, remove_stale_temporaries, write_atomic
 
 __all__ = [
+    "FitKind",
+    "QuarterCarFit",
+    "QUARTER_CAR",
+    "fit_kind",
     "latin_hypercube",
     "start_designs",
     "exploration_problem",
@@ -77,13 +87,97 @@ def latin_hypercube(count: int, dimension: int, seed: int) -> np.ndarray:
     return (strata + rng.random((count, dimension))) / count
 
 
+class FitKind:
+    """What a multistart fits and how it describes a start: the problem's box (a flat design,
+    ``name -> value``), one solve from a design, and what a result is told apart by. Subclasses
+    are stateless and defined at module level, so that they travel to worker processes."""
+
+    #: Recorded nowhere the quarter car's files would change; names the kind in messages.
+    name = "problem"
+
+    def initial(self, problem: Any) -> dict[str, float]:
+        """The problem's own start."""
+        raise NotImplementedError
+
+    def dimension(self, problem: Any) -> int:
+        """Design parameters in the box."""
+        raise NotImplementedError
+
+    def from_unit(self, problem: Any, point: np.ndarray) -> dict[str, float]:
+        """The design at a point of the scaled box ``[0, 1]^dimension``."""
+        raise NotImplementedError
+
+    def to_unit(self, problem: Any, design: dict[str, float]) -> np.ndarray:
+        """A design's point in the scaled box."""
+        raise NotImplementedError
+
+    def solve(self, problem: Any, design: dict[str, float]) -> Any:
+        """One identification of ``problem`` from ``design`` (a :class:`~airspring.fit.result.FitResult`)."""
+        raise NotImplementedError
+
+    def design(self, result: Any) -> dict[str, float]:
+        """A result's design, with the names of :meth:`initial`."""
+        raise NotImplementedError
+
+    def coefficients(self, result: Any) -> dict[str, float]:
+        """What the response sees of a result's design (positive numbers): starts are clustered by their logs."""
+        raise NotImplementedError
+
+    def nrmse(self, result: Any) -> dict[str, float]:
+        """The NRMSE of a result, per road (and output)."""
+        return {fit.name: fit.nrmse for fit in result.roads}
+
+
+class QuarterCarFit(FitKind):
+    """The quarter car's multistart: its six design parameters, :func:`airspring.fit.identification.identify`,
+    the element's invariants (GENSYS's four coefficients)."""
+
+    name = "quarter_car"
+
+    def initial(self, problem: Problem) -> dict[str, float]:
+        return dict(problem.design.initial)
+
+    def dimension(self, problem: Problem) -> int:
+        return len(problem.design.names)
+
+    def from_unit(self, problem: Problem, point: np.ndarray) -> dict[str, float]:
+        return {n: float(v) for n, v in problem.design.from_unit(point).items()}
+
+    def to_unit(self, problem: Problem, design: dict[str, float]) -> np.ndarray:
+        return np.asarray(problem.design.to_unit(design), dtype=float)
+
+    def solve(self, problem: Problem, design: dict[str, float]) -> IdentificationResult:
+        return identify(problem, initial_design=design)
+
+    def design(self, result: IdentificationResult) -> dict[str, float]:
+        return dict(result.design)
+
+    def coefficients(self, result: IdentificationResult) -> dict[str, float]:
+        return {n: float(v) for n, v in result.problem.spring.invariants(result.design).items()}
+
+
+QUARTER_CAR = QuarterCarFit()
+
+
+def fit_kind(problem: Any) -> FitKind:
+    """The kind of ``problem``: the full car's for a full-car problem, else the quarter car's."""
+    from airspring.car.problem import FullCarProblem
+
+    if isinstance(problem, FullCarProblem):
+        from airspring.car.multistart import FULL_CAR
+
+        return FULL_CAR
+    return QUARTER_CAR
+
+
 def start_designs(problem: Problem, starts: int, seed: int) -> list[dict[str, float]]:
     """The problem's own guess first, then ``starts`` Latin-hypercube designs in its box."""
     if not (isinstance(starts, int) and starts >= 0):
         raise AirspringError(f"starts must be a whole number >= 0; got {starts!r}")
-    designs = [dict(problem.design.initial)]
-    for point in latin_hypercube(starts, len(problem.design.names), seed):
-        designs.append({n: float(v) for n, v in problem.design.from_unit(point).items()})
+    kind = fit_kind(problem)
+    designs = [kind.initial(problem)]
+    for point in latin_hypercube(starts, kind.dimension(problem), seed):
+        designs.append(kind.from_unit(problem, point))
     return designs
 
 
@@ -152,6 +246,7 @@ def _without_notes(value: Any) -> Any:
 
 
 def _outcome(index: int, design: dict[str, float], result: IdentificationResult, seconds: float) -> StartOutcome:
+    kind = fit_kind(result.problem)
     return StartOutcome(
         index=index,
         initial_design=design,
@@ -159,9 +254,9 @@ def _outcome(index: int, design: dict[str, float], result: IdentificationResult,
         status=result.status,
         message=result.message,
         objective=float(result.objective),
-        design=dict(result.design),
-        coefficients={n: float(v) for n, v in result.problem.spring.invariants(result.design).items()},
-        nrmse={fit.name: fit.nrmse for fit in result.roads},
+        design=kind.design(result),
+        coefficients=kind.coefficients(result),
+        nrmse=kind.nrmse(result),
         iterations=result.nit,
         seconds=seconds,
     )
@@ -171,7 +266,7 @@ def run_start(problem: Problem, index: int, design: dict[str, float]) -> StartOu
     """Solve ``problem`` from ``design``; any exception becomes a failed outcome, not a crash."""
     clock = time.perf_counter()
     try:
-        result = identify(problem, initial_design=design)
+        result = fit_kind(problem).solve(problem, design)
     except Exception as error:  # a start that crashes is a failed start, reported as such
         return StartOutcome(index, design, False, f"error: {type(error).__name__}", str(error), seconds=time.perf_counter() - clock)
     return _outcome(index, design, result, time.perf_counter() - clock)
@@ -204,7 +299,8 @@ def _same(first: StartOutcome, second: StartOutcome, objective_rtol: float, coef
 
 def _spread(problem: Problem, designs: list[dict[str, float]]) -> float:
     """Largest distance between designs in the scaled box."""
-    points = np.array([problem.design.to_unit(d) for d in designs])
+    kind = fit_kind(problem)
+    points = np.array([kind.to_unit(problem, d) for d in designs])
     return float(np.max(np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)))
 
 
@@ -553,7 +649,7 @@ def multistart(
 def _refine(problem: Problem, position: int, design: dict[str, float]) -> tuple[int, IdentificationResult | None]:
     """The full identification from an optimum's design; None if it raised (an optimum not refined, not a crash)."""
     try:
-        return position, identify(problem, initial_design=design)
+        return position, fit_kind(problem).solve(problem, design)
     except AirspringError:
         return position, None
 

@@ -275,6 +275,12 @@ class Vehicle:
                 )
         object.__setattr__(self, "nonlinearity", MappingProxyType(nonlinearity))
 
+    def __reduce__(self) -> tuple[type, tuple]:
+        """Pickled by its fields (the read-only mappings as plain dicts, checked again when
+        unpickled): a full-car problem travels to a multistart's worker processes."""
+        return type(self), tuple(dict(value) if isinstance(value, MappingProxyType) else value
+                                 for value in (getattr(self, item.name) for item in fields(self)))
+
 
 # -- loaders -----------------------------------------------------------------
 
