@@ -7,7 +7,9 @@ its bounds, its GENSYS coefficients and the parameters at a bound
 heave, pitch and roll from the collocation and from CVODES with the largest
 gaps, the check roads, the largest gaps over all roads, the static load of
 each corner against its corner weight, the ride metrics of both cars, and the
-passive car's modes as ``[{frequency_hz, damping_ratio, motion}]``.
+passive car's modes as ``[{frequency_hz, damping_ratio, motion}]``; after a
+multistart its ``multistart`` (as the quarter car's), with ``--identifiability``
+its ``identifiability`` (:mod:`airspring.car.identifiability`).
 """
 
 from __future__ import annotations
@@ -170,8 +172,37 @@ def summary_lines(result: Any, checks: Sequence[Any], document: dict[str, Any]) 
     if modes:
         lines.append("passive car's modes (linearised at rest): " + ", ".join(
             f"{m['motion']} {m['frequency_hz']:.3g} Hz (zeta {m['damping_ratio']:.3f})" for m in modes))
+    lines += _multistart_lines(document.get("multistart"))
+    lines += _identifiability_lines(document.get("identifiability"))
     for failure in document.get("failures", []):
         lines.append(f"FAILED: {failure}")
+    return lines
+
+
+def _multistart_lines(entry: dict[str, Any] | None) -> list[str]:
+    """One line: how many starts, how many failed, how many distinct optima, the answer's objective."""
+    if not entry:
+        return []
+    best = entry.get("best") or {}
+    return [f"multistart: the best of {entry['starts']} starts ({len(entry['failures'])} failed, "
+            f"{len(entry['optima'])} distinct refined optima); objective {best.get('objective', float('nan')):.6e}"]
+
+
+def _identifiability_lines(entry: dict[str, Any] | None) -> list[str]:
+    """What the response determines: the rank of the output sensitivity, the kernel of every position."""
+    if not entry:
+        return []
+    lines = [f"identifiability: rank {entry['rank']} of {len(entry['parameters'])} design parameters "
+             f"(output sensitivity, {entry['method_short']}; gap {entry['gap']:.1e}), "
+             f"{entry['expected_rank']} expected from the elements' invariants"]
+    for position, part in entry["positions"].items():
+        lines.append(f"  {position}: {len(part['design_parameters'])} design parameters act through "
+                     f"{len(part['invariants'])} invariants: a {part['kernel_dimension']}-dimensional family; "
+                     f"choose {' and '.join(part['free_coordinates']) or 'nothing'} freely, the rest follows")
+    angles = entry.get("principal_angles_to_analytic_kernel_rad") or []
+    if angles:
+        lines.append("  numerical null space against the analytic kernels: largest principal angle "
+                     f"{max(angles):.1e} rad")
     return lines
 
 

@@ -3,7 +3,9 @@
 Without a problem file it runs the article's case (``problems/paper.toml``).
 With ``--starts N`` it runs a multistart (N Latin-hypercube starts plus the
 problem's guess) on a process pool or a Dask cluster and reports every distinct
-optimum. Exit codes: 0 success; 1 Ipopt did not converge, the integrator did not
+optimum; a full-car problem (``model = "full_car"``) takes ``--starts``,
+``--resume`` and ``--identifiability`` too (:mod:`airspring.car.pipeline`).
+Exit codes: 0 success; 1 Ipopt did not converge, the integrator did not
 confirm the fit or could not simulate a road, or a requested equivalent design
 does not exist (outputs written and marked as such); 2 bad input; 130
 interrupted (finished starts are kept; ``--resume DIR`` alone resumes them).
@@ -137,13 +139,15 @@ def main(argv: Sequence[str] | None = None, *, prog: str = "python -m airspring.
     return guarded("airspring.identify", arguments.debug, lambda guard: _main(arguments, guard))
 
 
-#: Options of a quarter-car identification that a rig or full-car problem does not take.
+#: Options of a quarter-car identification that a rig problem does not take.
 _QUARTER_CAR_OPTIONS = ("starts", "resume", "identifiability", "bound_costs", "equivalent")
+#: Of those, the ones a full-car problem does not take (it takes the multistart and --identifiability).
+_NOT_FULL_CAR_OPTIONS = ("bound_costs", "equivalent")
 
 
 def _other_kind(problem_file: str | None, arguments: argparse.Namespace):
-    """The runner of a rig problem (a top-level ``[rig]`` table) or a full-car problem,
-    or None for a quarter-car problem. Either refuses the quarter car's own options."""
+    """``(runner, "full_car" or "rig")`` of a rig problem (a top-level ``[rig]`` table) or a full-car
+    problem, or None for a quarter-car problem. Either refuses the quarter car's options it does not take."""
     if problem_file is None:
         return None
     from airspring.car.problem import is_full_car_problem
@@ -154,17 +158,36 @@ def _other_kind(problem_file: str | None, arguments: argparse.Namespace):
     document = load_toml(problem_file, error=ProblemError)
     if is_rig_problem(document):
         from airspring.rig import run_rig_problem as runner
-        kind = "a rig problem"
+        kind, name, refused, scope = "a rig problem", "rig", _QUARTER_CAR_OPTIONS, "quarter-car problems only"
     elif is_full_car_problem(document):
         from airspring.car.pipeline import run_full_car_problem as runner
-        kind = "a full-car problem"
+        kind, name, refused, scope = "a full-car problem", "full_car", _NOT_FULL_CAR_OPTIONS, "quarter-car problems only"
     else:
         return None
-    given = [name for name in _QUARTER_CAR_OPTIONS if getattr(arguments, name, None) not in (None, False, [], 0)]
+    given = [n for n in refused if getattr(arguments, n, None) not in (None, False, [], 0)]
     if given:
         raise ProblemError(f"{problem_file} is {kind}: the option(s) "
-                           f"{', '.join('--' + n.replace('_', '-') for n in given)} apply to quarter-car problems only")
-    return runner
+                           f"{', '.join('--' + n.replace('_', '-') for n in given)} apply to {scope}")
+    return runner, name
+
+
+def _full_car(runner, problem_file: str, starts: int, seed: int, arguments: argparse.Namespace, guard: Guard) -> int:
+    """A full-car problem: one identification, or a multistart (``--starts``, ``--resume``), and
+    ``--identifiability``, by :func:`airspring.car.pipeline.run_full_car_problem`."""
+    from airspring.pipeline import RunOptions
+
+    options = RunOptions(starts=starts, seed=seed, workers=arguments.workers, scheduler=arguments.scheduler,
+                         resume=arguments.resume, identifiability=arguments.identifiability,
+                         problem_file=str(Path(problem_file).resolve()))
+    requested = arguments.out if arguments.out is not None else arguments.resume
+    folder = output_folder(requested if requested is not None else default_folder(), guard)
+    progress = None
+    if options.multistart and not arguments.quiet:
+        from airspring.output.progress import ProgressBar
+
+        progress = ProgressBar(guard.stderr)
+    guard.stage = "solving"
+    return runner(problem_file, folder, quiet=arguments.quiet, options=options, progress=progress)
 
 
 def _main(arguments: argparse.Namespace, guard: Guard) -> int:
@@ -176,8 +199,11 @@ def _main(arguments: argparse.Namespace, guard: Guard) -> int:
     problem_file, starts, seed = _resumed(arguments)
     other = _other_kind(problem_file, arguments)
     if other is not None:
+        runner, name = other
+        if name == "full_car":
+            return _full_car(runner, problem_file, starts, seed, arguments, guard)
         requested = arguments.out if arguments.out is not None else default_folder()
-        return other(problem_file, output_folder(requested, guard), quiet=arguments.quiet)
+        return runner(problem_file, output_folder(requested, guard), quiet=arguments.quiet)
     problem = load_problem(problem_file)
     options = RunOptions(
         starts=starts,
