@@ -38,6 +38,7 @@ import dataclasses
 import hashlib
 import json
 import signal
+import sys
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
@@ -160,10 +161,10 @@ QUARTER_CAR = QuarterCarFit()
 
 
 def fit_kind(problem: Any) -> FitKind:
-    """The kind of ``problem``: the full car's for a full-car problem, else the quarter car's."""
-    from airspring.car.problem import FullCarProblem
-
-    if isinstance(problem, FullCarProblem):
+    """The kind of ``problem``: the full car's for a full-car problem, else the quarter car's. A full-car
+    problem exists only once its module is imported, so a quarter car's run never imports it."""
+    module = sys.modules.get("airspring.car.problem")
+    if module is not None and isinstance(problem, module.FullCarProblem):
         from airspring.car.multistart import FULL_CAR
 
         return FULL_CAR
