@@ -158,16 +158,16 @@ def _other_kind(problem_file: str | None, arguments: argparse.Namespace):
     document = load_toml(problem_file, error=ProblemError)
     if is_rig_problem(document):
         from airspring.rig import run_rig_problem as runner
-        kind, name, refused, scope = "a rig problem", "rig", _QUARTER_CAR_OPTIONS, "quarter-car problems only"
+        kind, name, refused = "a rig problem", "rig", _QUARTER_CAR_OPTIONS
     elif is_full_car_problem(document):
         from airspring.car.pipeline import run_full_car_problem as runner
-        kind, name, refused, scope = "a full-car problem", "full_car", _NOT_FULL_CAR_OPTIONS, "quarter-car problems only"
+        kind, name, refused = "a full-car problem", "full_car", _NOT_FULL_CAR_OPTIONS
     else:
         return None
     given = [n for n in refused if getattr(arguments, n, None) not in (None, False, [], 0)]
     if given:
         raise ProblemError(f"{problem_file} is {kind}: the option(s) "
-                           f"{', '.join('--' + n.replace('_', '-') for n in given)} apply to {scope}")
+                           f"{', '.join('--' + n.replace('_', '-') for n in given)} apply to quarter-car problems only")
     return runner, name
 
 
