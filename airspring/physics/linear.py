@@ -56,7 +56,7 @@ def _operating_point(
     state: Sequence[float] | np.ndarray | None,
     road_displacement: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Parameter vector, state and input ``[z_r, 0]`` of the operating point."""
+    """Parameter vector, state and input ``[z_r, 0, ...]`` of the operating point."""
     p = model.parameter_vector(parameters)
     if not math.isfinite(road_displacement):
         raise ParameterError(f"road_displacement must be finite (m); got {road_displacement!r}")
@@ -70,7 +70,8 @@ def _operating_point(
             )
         if not np.all(np.isfinite(x)):
             raise ParameterError(f"state must be finite; got {x.tolist()}")
-    u = np.array([float(road_displacement), 0.0])
+    u = np.zeros(len(model.inputs))  # the road's rate and an element's own inputs (a valve command) at 0
+    u[0] = float(road_displacement)
     return p, x, u
 
 

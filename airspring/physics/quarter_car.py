@@ -23,7 +23,9 @@ come from the element::
     m_s z_s'' = -F_a
     m_u z_u'' =  F_a - F_t
 
-States ``x = [z_s, z_u, v_s, v_u, s]``: the passive car's four, then the
+Inputs ``u = [z_r, v_r, u_e]``: the road's two, then the element's own
+(:attr:`~airspring.physics.springs.base.AirSpring.inputs`, a valve command; none
+for a passive element). States ``x = [z_s, z_u, v_s, v_u, s]``: the passive car's four, then the
 element's own (:attr:`~airspring.physics.springs.base.AirSpring.states`).
 Parameters: the element's design parameters (or, in the ``"coefficients"``
 parametrisation, its :attr:`~airspring.physics.springs.base.AirSpring.parameters`,
@@ -160,7 +162,8 @@ def _car(spring: AirSpring, name: str, names: tuple[str, ...], smoothing: str, e
     check_smoothing(smoothing, eps)
     states = (*PASSIVE_STATES, *spring.states)
     x, xs = symbols(states)
-    u, us = symbols(INPUTS)
+    inputs = (*INPUTS, *spring.inputs)  # the road's, then the element's own (a valve command)
+    u, us = symbols(inputs)
     p, ps = symbols(names)
     width = ca.SX.sym("eps")
     used_width = width if smoothing == "smooth" else None
@@ -169,7 +172,9 @@ def _car(spring: AirSpring, name: str, names: tuple[str, ...], smoothing: str, e
     parameters = spring.parameters_of(own) if parametrisation == "design" else own
     deflection = xs["body_displacement"] - xs["wheel_displacement"]  # d = z_s - z_u
     deflection_rate = xs["body_velocity"] - xs["wheel_velocity"]
-    equations = spring.equations(deflection, deflection_rate, {n: xs[n] for n in spring.states}, parameters, used_width)
+    own_inputs = {"inputs": {n: us[n] for n in spring.inputs}} if spring.inputs else {}
+    equations = spring.equations(deflection, deflection_rate, {n: xs[n] for n in spring.states}, parameters, used_width,
+                                 **own_inputs)
     f_tyre = tyre_force(xs["wheel_displacement"] - us["road_displacement"], xs["wheel_velocity"] - us["road_rate"], ps,
                         used_width)
     body_acceleration = -equations.force / ps["sprung_mass"]  # m_s z_s'' = -F
@@ -184,6 +189,6 @@ def _car(spring: AirSpring, name: str, names: tuple[str, ...], smoothing: str, e
         **({force_output: equations.force} if force_output else {}),
         **{n: equations.outputs[n] for n in spring.outputs},
     }
-    return make_model(name, states=states, inputs=INPUTS, parameters=names, x=x, u=u, p=p, eps=width, xdot=xdot,
+    return make_model(name, states=states, inputs=inputs, parameters=names, x=x, u=u, p=p, eps=width, xdot=xdot,
                       outputs=outputs, jump_size=jump, x_after_jump=x_after_jump, settings=settings,
                       spring=spring if force_output else None, builder=builder)

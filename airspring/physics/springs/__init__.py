@@ -19,6 +19,7 @@ _EXPORTS = {
     ".bag": ("BagAndReservoir", "coefficient_expressions", "coefficient_function"),
     ".gensys": ("Gensys",),
     ".polytropic": ("Polytropic",),
+    ".controlled": ("Controlled", "Levelling"),
     ".registry": ("element", "element_class", "names", "register", "unregister"),
 }
 

@@ -7,7 +7,7 @@ friction state, ...) and returns the force ``F_a`` it adds to the suspension
 (N, dynamic part, positive when the spring is extended from rest: it pulls the
 body down) and the rates ``s'``::
 
-    F_a, s' = element.equations(d, d', s, q, eps)
+    F_a, s' = element.equations(d, d', s, q, eps)            # inputs=u_e for an element with inputs
 
 ``q`` are the element's *parameters*: what its equations take. They are its
 *design parameters* (the hardware an engineer chooses and the identification
@@ -127,6 +127,9 @@ class AirSpring:
     states: ClassVar[tuple[str, ...]] = ()
     #: The element's outputs besides its force (registry names).
     outputs: ClassVar[tuple[str, ...]] = ()
+    #: The element's own inputs (registry names; a valve command): a car appends them to its inputs
+    #: after the road's and passes them to :meth:`equations` as ``inputs``. Empty for a passive element.
+    inputs: ClassVar[tuple[str, ...]] = ()
     #: Outputs that must stay > 0 for the model to be defined, with what each one is.
     domain: ClassVar[Mapping[str, str]] = MappingProxyType({})
     #: Coefficients (of :meth:`coefficient_expressions`) a fit reports with confidence intervals
@@ -157,13 +160,16 @@ class AirSpring:
     # -- what a car, a rig or an FMU asks -------------------------------------------------
 
     def equations(self, deflection: Any, deflection_rate: Any, state: Mapping[str, Any],
-                  parameters: Mapping[str, Any], eps: Any | None) -> SpringEquations:
+                  parameters: Mapping[str, Any], eps: Any | None, inputs: Mapping[str, Any] | None = None
+                  ) -> SpringEquations:
         """Force, state rates and outputs at a deflection ``d`` (m) and rate ``d'`` (m/s).
 
         ``state`` maps the names of :attr:`states` and ``parameters`` those of
         :attr:`parameters` to CasADi symbols or expressions; ``eps`` is the smoothing
         width (m/s) of the stand-ins for the sign and power terms
-        (:mod:`airspring.physics.smooth`), or None for the exact terms.
+        (:mod:`airspring.physics.smooth`), or None for the exact terms. ``inputs`` maps the
+        names of :attr:`inputs` to symbols; a car passes it only to an element that has inputs
+        (an element without any may leave the argument out of its signature).
         """
         raise NotImplementedError(f"{type(self).__name__}.equations")
 

@@ -93,7 +93,7 @@ def _defined_power(ratio: Any, exponent: float, defined: Any, outside: float) ->
 
 def air_spring_expressions(deflection: Any, pipe_air_displacement: Any, pipe_air_velocity: Any,
                            design: Mapping[str, Any], constants: Mapping[str, float], eps: Any | None = None, *,
-                           outside: str = "nan") -> dict[str, Any]:
+                           outside: str = "nan", added_air: Any = None) -> dict[str, Any]:
     """The polytropic spring's pressures, force and pipe equation (module notes) as SX.
 
     ``deflection`` ``d`` (m), ``pipe_air_displacement`` ``x_p`` (m) and
@@ -101,7 +101,10 @@ def air_spring_expressions(deflection: Any, pipe_air_displacement: Any, pipe_air
     ``eps`` the smoothing width (m/s of the deflection-equivalent velocity
     ``w' = -x_p' / k``), None for the exact loss; ``outside`` the pressures outside
     the domain: ``"nan"``, or ``"rest"`` (``p_i``: no force, only for locating where
-    a trajectory leaves the domain).
+    a trajectory leaves the domain); ``added_air`` the air a valve has let into the bag, as a
+    fraction ``nu`` of the bag's air at rest (the controlled spring,
+    :mod:`airspring.physics.springs.controlled`): the bag's air then takes ``V_b (1 + nu) - A_s x_p``
+    at the static density. None (the passive spring) adds no term.
 
     Returns ``bag_volume`` ``V_b + A_e d``, ``bag_air_volume`` ``V_b - A_s x_p``,
     ``reservoir_air_volume`` ``V_r + A_s x_p`` (m^3), the three ratios of
@@ -120,6 +123,8 @@ def air_spring_expressions(deflection: Any, pipe_air_displacement: Any, pipe_air
     density, loss, lever = geometry["rho"], geometry["K_tot"], geometry["k"]  # rho, K_tot, k
     bag_volume = rest_bag_volume + bag_area * deflection  # V_b(d) = V_b + A_e d
     bag_air_volume = rest_bag_volume - pipe_area * pipe_air_displacement  # V_b - A_s x_p
+    if added_air is not None:
+        bag_air_volume = bag_air_volume + rest_bag_volume * added_air  # V_b (1 + nu) - A_s x_p
     reservoir_air_volume = reservoir_volume + pipe_area * pipe_air_displacement  # V_r + A_s x_p
     defined = ca.logic_and(ca.logic_and(bag_volume > 0, bag_air_volume > 0), reservoir_air_volume > 0)
     fallback = OUTSIDE[outside]

@@ -23,13 +23,14 @@ from typing import Any
 from airspring.errors import ParameterError
 from airspring.physics.springs.base import AirSpring
 from airspring.physics.springs.berg import Berg
+from airspring.physics.springs.controlled import Controlled, Levelling
 from airspring.physics.springs.gensys import Gensys
 from airspring.physics.springs.nishimura import NishimuraAuxiliary
 from airspring.physics.springs.polytropic import Polytropic
 from airspring.physics.springs.thermodynamic import Thermodynamic
 from airspring.registry import QUANTITIES
 
-__all__ = ["element", "element_class", "names", "register", "unregister", "load_entry_points", "DEFAULT", "BUILT_IN",
+__all__ = ["element", "element_class", "names", "register", "unregister", "load_entry_points", "DEFAULT", "BUILT_IN", "ACTIVE",
            "ENTRY_POINT_GROUP"]
 
 _ELEMENTS: dict[str, type[AirSpring]] = {}
@@ -37,6 +38,10 @@ _ELEMENTS: dict[str, type[AirSpring]] = {}
 DEFAULT = Gensys.name
 #: The elements that come with the package, in the order the reports list them.
 BUILT_IN = (Gensys.name, Polytropic.name, NishimuraAuxiliary.name, Berg.name, Thermodynamic.name)
+#: The active elements that come with the package (docs/control.md): registered, listed after the
+#: built-in passive ones, and not yet among them, since the full car, the rig and the FMUs pass
+#: no element inputs (the valve command) and the identifications are of passive springs.
+ACTIVE = (Controlled.name, Levelling.name)
 
 
 def register(cls: type[AirSpring], *, replace: bool = False) -> type[AirSpring]:
@@ -54,7 +59,7 @@ def register(cls: type[AirSpring], *, replace: bool = False) -> type[AirSpring]:
         raise ParameterError(f"{cls.__qualname__}.name must be a lower-case identifier; got {name!r}")
     if name in _ELEMENTS and _ELEMENTS[name] is not cls and not replace:
         raise ParameterError(f"an air-spring element named {name!r} is registered already ({_ELEMENTS[name].__qualname__})")
-    for group in ("design_parameters", "parameters", "states", "outputs"):
+    for group in ("design_parameters", "parameters", "states", "outputs", "inputs"):
         unknown = [n for n in getattr(cls, group) if n not in QUANTITIES]
         if unknown:
             raise ParameterError(f"{cls.__qualname__}.{group}: {', '.join(unknown)} are not quantities of the registry; "
@@ -67,7 +72,7 @@ def register(cls: type[AirSpring], *, replace: bool = False) -> type[AirSpring]:
 
 def unregister(name: str) -> None:
     """Remove an element that is not built in (a test's, or an example's)."""
-    if name in BUILT_IN:
+    if name in BUILT_IN or name in ACTIVE:
         raise ParameterError(f"{name!r} is built in and stays registered")
     _ELEMENTS.pop(name, None)
 
@@ -100,7 +105,7 @@ def load_entry_points() -> None:
 def names() -> tuple[str, ...]:
     """The registered elements' names (installed packages' included), the built-in ones first."""
     load_entry_points()
-    return (*BUILT_IN, *sorted(n for n in _ELEMENTS if n not in BUILT_IN))
+    return (*BUILT_IN, *ACTIVE, *sorted(n for n in _ELEMENTS if n not in BUILT_IN and n not in ACTIVE))
 
 
 def element_class(name: str, *, what: str = "air-spring model") -> type[AirSpring]:
@@ -122,5 +127,5 @@ def element(name: str | AirSpring, constants: Mapping[str, Any] | None = None, *
     return element_class(name)(constants, **options)
 
 
-for _cls in (Gensys, Polytropic, NishimuraAuxiliary, Berg, Thermodynamic):
+for _cls in (Gensys, Polytropic, NishimuraAuxiliary, Berg, Thermodynamic, Controlled, Levelling):
     register(_cls)

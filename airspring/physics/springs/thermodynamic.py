@@ -107,7 +107,7 @@ from airspring.physics.springs.base import OUTSIDE, GasSpring, SpringEquations
 from airspring.registry import register_quantity
 
 __all__ = ["Thermodynamic", "FIELDS", "GAMMA", "DISCHARGE_COEFFICIENT", "CRITICAL_RATIO", "CHOKE_SHARPNESS",
-           "orifice_mass_flow", "spring_expressions"]
+           "orifice_mass_flow", "spring_expressions", "signed_root", "choke_factor"]
 
 #: Ratio of the specific heats of air (the factorisation of the module notes is for 7/5).
 GAMMA = 1.4
@@ -149,6 +149,29 @@ def _flow_constant(constants: Mapping[str, Any]) -> Any:
     return ca.sqrt(2 * GAMMA / ((GAMMA - 1) * constants["gas_constant"] * constants["temperature"]))
 
 
+def signed_root(difference: Any, eps: Any | None, reference_pressure: Any) -> tuple[Any, Any]:
+    """``sign(D) sqrt(|D|)`` and ``|D|`` of a pressure difference ``D`` (Pa), exact (``eps`` None) or
+    their smooth stand-ins of the module notes, ``D (D^2 + delta^2)^(-1/4)`` and
+    ``sqrt(D^2 + delta^2) - delta`` with ``delta = eps * reference_pressure`` (SX). Shared by
+    every compressible flow law of the elements (this orifice, the controlled spring's valve)."""
+    if eps is None:
+        size = ca.fabs(difference)
+        # sign(D) sqrt(|D|), written |D| / sqrt(|D|) so that its derivative is finite (module notes)
+        return ca.sign(difference) * size / ca.sqrt(ca.fmax(size, _EXACT_FLOOR)), size
+    width = eps * reference_pressure  # delta (Pa)
+    return difference * (difference**2 + width**2) ** (-0.25), ca.sqrt(difference**2 + width**2) - width
+
+
+def choke_factor(drop: Any, critical_drop: Any, eps: Any | None) -> Any:
+    """``min(x, x_c) / x`` of the relative pressure drop ``x = 1 - r`` and the drop ``x_c`` at which the
+    flow chokes, exact (``eps`` None) or the smooth minimum ``x_c / (x^m + x_c^m)^(1/m)``,
+    ``m`` = :data:`CHOKE_SHARPNESS` (SX; module notes)."""
+    if eps is None:
+        return critical_drop / ca.fmax(drop, critical_drop)
+    m = CHOKE_SHARPNESS
+    return critical_drop / (drop**m + critical_drop**m) ** (1.0 / m)
+
+
 def orifice_mass_flow(bag_pressure: Any, reservoir_pressure: Any, area: Any, constants: Mapping[str, Any],
                       eps: Any | None = None, reference_pressure: Any = None) -> Any:
     """The orifice's mass flow ``q`` (kg/s, positive from bag to reservoir; module notes), SX.
@@ -157,21 +180,10 @@ def orifice_mass_flow(bag_pressure: Any, reservoir_pressure: Any, area: Any, con
     region as a fraction of ``reference_pressure`` (the element's ``p_i``).
     """
     difference = bag_pressure - reservoir_pressure  # D = p_b - p_r
-    if eps is None:
-        size = ca.fabs(difference)
-        # sign(D) sqrt(|D|), written |D| / sqrt(|D|) so that its derivative is finite (module notes)
-        root = ca.sign(difference) * size / ca.sqrt(ca.fmax(size, _EXACT_FLOOR))
-    else:
-        width = eps * reference_pressure  # delta (Pa)
-        size = ca.sqrt(difference**2 + width**2) - width
-        root = difference * (difference**2 + width**2) ** (-0.25)
+    root, size = signed_root(difference, eps, reference_pressure)
     upstream = (bag_pressure + reservoir_pressure + size) / 2  # p_up
     drop = size / upstream  # x = 1 - r
-    if eps is None:
-        factor = _X_CRITICAL / ca.fmax(drop, _X_CRITICAL)  # min(x, x_c) / x
-    else:
-        m = CHOKE_SHARPNESS
-        factor = _X_CRITICAL / (drop**m + _X_CRITICAL**m) ** (1.0 / m)
+    factor = choke_factor(drop, _X_CRITICAL, eps)  # min(x, x_c) / x
     s = (1 - drop * factor) ** (1.0 / 7)  # s = r_e^(1/7)
     series = 1 + s * (1 + s * (1 + s * (1 + s * (1 + s * (1 + s)))))  # 1 + s + ... + s^6
     shape = s**5 * ca.sqrt((1 + s) / series)
