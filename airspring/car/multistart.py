@@ -20,13 +20,15 @@ of the full problem.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from airspring.car.problem import FullCarProblem
 from airspring.errors import ProblemError
 from airspring.fit.multistart import FitKind
+
+if TYPE_CHECKING:
+    from airspring.car.problem import FullCarProblem
 
 __all__ = ["FullCarFit", "FULL_CAR", "position_springs", "flat_design", "designs_per_position"]
 

@@ -30,7 +30,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from airspring.car.roads import car_road
 from airspring.car.size import check_full_car_size
@@ -139,6 +139,9 @@ class FullCarProblem:
     #: A quarter-car problem file whose identified design starts both air axles (``[start] quarter_car``);
     #: None: the ``[design]`` initial guesses.
     seed_problem: Path | None = None
+    #: How the one multistart engine draws, solves and tells apart full-car starts
+    #: (:func:`airspring.fit.multistart.fit_kind` imports it where a start runs).
+    fit_kind_path: ClassVar[str] = "airspring.car.multistart:FULL_CAR"
     symmetric: bool = True
     static_load: bool = False
     source: str = "<full-car problem>"

@@ -36,9 +36,9 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import importlib
 import json
 import signal
-import sys
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
@@ -161,14 +161,18 @@ QUARTER_CAR = QuarterCarFit()
 
 
 def fit_kind(problem: Any) -> FitKind:
-    """The kind of ``problem``: the full car's for a full-car problem, else the quarter car's. A full-car
-    problem exists only once its module is imported, so a quarter car's run never imports it."""
-    module = sys.modules.get("airspring.car.problem")
-    if module is not None and isinstance(problem, module.FullCarProblem):
-        from airspring.car.multistart import FULL_CAR
-
-        return FULL_CAR
-    return QUARTER_CAR
+    """The kind of ``problem``: the one its class names in ``fit_kind_path`` (``"module:object"``, as an
+    entry point names an element: the full car's ``airspring.car.multistart:FULL_CAR``), imported on
+    first use in whichever process runs a start, else the quarter car's."""
+    path = getattr(type(problem), "fit_kind_path", None)
+    if path is None:
+        return QUARTER_CAR
+    module, _, name = path.partition(":")
+    kind = getattr(importlib.import_module(module), name)
+    if not isinstance(kind, FitKind):
+        raise AirspringError(f"{type(problem).__name__}.fit_kind_path = {path!r} must name a FitKind; "
+                             f"got {type(kind).__name__}")
+    return kind
 
 
 def start_designs(problem: Problem, starts: int, seed: int) -> list[dict[str, float]]:
