@@ -57,7 +57,7 @@ from airspring.analysis.periodic import (
 )
 from airspring.errors import ParameterError, ProblemError
 from airspring.executor import die_with_parent
-from airspring.physics.springs.registry import element_class
+from airspring.physics.springs.registry import ACTIVE, element_class
 from airspring.registry import DESIGN_PARAMETERS, TABLE1_BOX, unit
 from airspring.storage import dumps_strict, loads_strict, write_atomic
 
@@ -97,8 +97,9 @@ ARTICLE_DESIGN: Mapping[str, float] = {
 #: The air cars of the map: those of the elements whose design is the article's six parameters
 #: (GENSYS and the polytropic spring), all at the same (Table 1) design. An element with a design
 #: of its own (Berg's, the thermodynamic spring's, the Nishimura form's eight) has no same design to
-#: be compared at, and is not mapped.
-AIR_CARS = tuple(car for car in ALL_CARS if car != PASSIVE
+#: be compared at, and is not mapped; nor are the active elements (the controlled spring, driven by
+#: its valve command, and the levelling one, fed from a supply): the map is of passive springs.
+AIR_CARS = tuple(car for car in ALL_CARS if car != PASSIVE and car not in ACTIVE
                  and set(element_class(car).design_parameters) == set(DESIGN_PARAMETERS))
 #: The cars of the map and what each is: the passive car and :data:`AIR_CARS`.
 CARS = {car: text for car, text in ALL_CARS.items() if car == PASSIVE or car in AIR_CARS}

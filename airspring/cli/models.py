@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
-from airspring.physics.springs.registry import element_class, names
+from airspring.physics.springs.registry import all_names, element_class
 from airspring.registry import quantity
 
 __all__ = ["main", "models_text", "models_table"]
@@ -19,7 +19,7 @@ __all__ = ["main", "models_text", "models_table"]
 def models_table() -> str:
     """One row per registered element: name, design parameters, internal states, source."""
     rows = [("model", "design parameters", "internal states", "source")]
-    for name in names():
+    for name in all_names():
         cls = element_class(name)
         rows.append((name, ", ".join(cls.design_parameters), ", ".join(cls.states) or "none", cls.source))
     widths = [max(len(row[i]) for row in rows) for i in range(3)]
@@ -31,7 +31,7 @@ def models_table() -> str:
 def models_text() -> str:
     """The table (:func:`models_table`), then one paragraph per registered element."""
     blocks = [models_table()]
-    for name in names():
+    for name in all_names():
         cls = element_class(name)
         lines = [f"{name}: {cls.title}", f"  source: {cls.source}"]
         for parameter in cls.design_parameters:

@@ -30,7 +30,7 @@ from airspring.physics.springs.polytropic import Polytropic
 from airspring.physics.springs.thermodynamic import Thermodynamic
 from airspring.registry import QUANTITIES
 
-__all__ = ["element", "element_class", "names", "register", "unregister", "load_entry_points", "DEFAULT", "BUILT_IN", "ACTIVE",
+__all__ = ["element", "element_class", "names", "all_names", "register", "unregister", "load_entry_points", "DEFAULT", "BUILT_IN", "ACTIVE",
            "ENTRY_POINT_GROUP"]
 
 _ELEMENTS: dict[str, type[AirSpring]] = {}
@@ -103,9 +103,17 @@ def load_entry_points() -> None:
 
 
 def names() -> tuple[str, ...]:
-    """The registered elements' names (installed packages' included), the built-in ones first."""
+    """The names of the elements a problem identifies, fits, compares and exports (installed packages'
+    included), the built-in ones first. The active elements (:data:`ACTIVE`: driven by a valve
+    command of their own, or fed from a supply) are not among them: the cars, the rig, the map and
+    the FMUs drive a spring by its deflection alone. :func:`all_names` has every element."""
     load_entry_points()
-    return (*BUILT_IN, *ACTIVE, *sorted(n for n in _ELEMENTS if n not in BUILT_IN and n not in ACTIVE))
+    return (*BUILT_IN, *sorted(n for n in _ELEMENTS if n not in BUILT_IN and n not in ACTIVE))
+
+
+def all_names() -> tuple[str, ...]:
+    """Every registered element's name: :func:`names`, then the active ones (:data:`ACTIVE`)."""
+    return (*names(), *ACTIVE)
 
 
 def element_class(name: str, *, what: str = "air-spring model") -> type[AirSpring]:
@@ -116,7 +124,7 @@ def element_class(name: str, *, what: str = "air-spring model") -> type[AirSprin
         load_entry_points()
         cls = _ELEMENTS.get(name)
     if cls is None:
-        raise ParameterError(f"{what} must be one of {', '.join(names())}; got {name!r}")
+        raise ParameterError(f"{what} must be one of {', '.join(all_names())}; got {name!r}")
     return cls
 
 
