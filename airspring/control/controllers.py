@@ -29,10 +29,11 @@ static wheel load ``(m_s + m_u) g``, and the valve command, each over its scale:
 * LQR (:func:`lqr`): ``min int z^T z dt``, full state feedback; the assumption is that every
   relative state is measured (the tyre deflection and the pipe air would in practice be estimated)
   and the W_k filter runs in the controller on the measured body acceleration.
-* H-infinity (:func:`hinfinity`, python-control's ``hinfsyn``, needs slycot): output feedback from
-  three sensors, suspension travel, body acceleration and bag pressure (deviation from rest), each
-  with a measurement noise input of a stated size; the disturbance is the road rate (1 m/s). It
-  minimises the H-infinity norm from ``[v_r, noises]`` to ``z``.
+* H-infinity (:func:`hinfinity`, slycot's ``sb10fd`` with gamma bisected: python-control's
+  ``hinfsyn`` reports a gamma its controller does not achieve on this plant, see the code): output
+  feedback from three sensors, suspension travel, body acceleration and bag pressure (deviation from rest), each
+  with a measurement noise input of a stated size; the disturbance is the road rate (1 m/s), with a small leak
+  of the valve air. It minimises the H-infinity norm from ``[v_r, leak, noises]`` to ``z``.
 """
 
 from __future__ import annotations
@@ -221,11 +222,13 @@ def lqr(plant: DesignPlant, weights: RideWeights = RideWeights()) -> tuple[Linea
 
 
 def hinfinity(plant: DesignPlant, weights: RideWeights = RideWeights(), *,
-              noise: Mapping[str, float] | None = None, valve_leak: float = 0.01) -> tuple[LinearController, float, object]:
+              noise: Mapping[str, float] | None = None, valve_leak: float = 0.01,
+              tolerance: float = 1e-3) -> tuple[LinearController, float, object]:
     """The H-infinity output feedback of the ride weights (module notes), from the sensors
     ``noise`` names (default travel 1 mm, body acceleration 0.05 m/s^2, bag pressure 500 Pa, each
     its noise size) and a leak of the valve air ``valve_leak`` (1/s per unit input): the controller,
-    the achieved ``gamma`` and the generalized plant (inputs ``[road_rate, leak, noises,
+    the closed loop's H-infinity norm (gamma bisected to ``tolerance``, see the code's notes) and
+    the generalized plant (inputs ``[road_rate, leak, noises,
     valve_command]``, outputs ``[z, y]``)."""
     import control
 
@@ -250,8 +253,61 @@ def hinfinity(plant: DesignPlant, weights: RideWeights = RideWeights(), *,
     d[:nz, 0], d[:nz, -1] = w["dz_road"], w["dz_valve"]
     d[nz:, 2:2 + ny] = np.diag([sizes[m] for m in names])
     generalized = control.ss(w["a"], b, c, d)
-    k, _, gamma, _ = control.hinfsyn(generalized, ny, 1)
-    # hinfsyn's K is u = K y (positive feedback convention of the lft)
-    controller = LinearController("hinfinity", names, np.asarray(k.A, float), np.asarray(k.B, float),
-                                  np.asarray(k.C, float), np.asarray(k.D, float))
-    return controller, float(gamma), generalized
+    # hinfsyn (sb10ad's gamma iteration) reports gamma 1.16 here while its own closed loop's norm is
+    # 133: its X-Riccati is ill-conditioned (rcond 1e-19). So the plant is scaled (states by their
+    # sizes on the roads, the pressure in bar) and gamma bisected with slycot's sb10fd (the
+    # controller for a given gamma), each candidate kept only if its closed loop is stable and its
+    # norm (control.linfnorm, ab13dd) is at most gamma
+    sizes_x = np.ones(w["a"].shape[0])
+    sizes_x[: len(RELATIVE_STATES)] = _STATE_SIZES
+    units = np.ones(nz + ny)
+    units[nz:] = [1e-5 if m == "bag_pressure_deviation" else 1.0 for m in names]
+    scaled = control.ss(w["a"] * (1 / sizes_x)[:, None] * sizes_x[None, :], b / sizes_x[:, None],
+                        units[:, None] * c * sizes_x[None, :], units[:, None] * d)
+    gamma, k, norm = _bisect_gamma(scaled, ny, tolerance)
+    bk, dk = np.asarray(k.B, float) * units[nz:], np.asarray(k.D, float) * units[nz:]
+    controller = LinearController("hinfinity", names, np.asarray(k.A, float), bk, np.asarray(k.C, float), dk)
+    return controller, norm, generalized
+
+
+#: Sizes of the relative states on the roads (m, m, m/s, m/s, m, m/s, 1): the H-infinity plant's scaling.
+_STATE_SIZES = (0.05, 0.005, 0.5, 1.0, 10.0, 60.0, 0.02)
+
+
+def _bisect_gamma(plant: object, nmeas: int, tolerance: float) -> tuple[float, object, float]:
+    """The smallest gamma (to ``tolerance``, relative) for which slycot's sb10fd gives a stabilising
+    controller whose closed loop's H-infinity norm is at most gamma: ``(gamma, K, norm)``."""
+    import control
+    from slycot import sb10fd
+
+    a, b, c, d = (np.asarray(m, dtype=float) for m in (plant.A, plant.B, plant.C, plant.D))
+
+    def attempt(gamma: float) -> tuple[object, float] | None:
+        try:
+            ak, bk, ck, dk, _ = sb10fd(a.shape[0], b.shape[1], c.shape[0], 1, nmeas, gamma, a, b, c, d)
+        except Exception:  # slycot's errors: no admissible controller at this gamma
+            return None
+        k = control.ss(ak, bk, ck, dk)
+        closed = plant.lft(k)
+        if np.linalg.eigvals(closed.A).real.max() >= 0:
+            return None
+        norm = float(control.linfnorm(closed)[0])
+        return (k, norm) if norm <= gamma * (1 + 1e-9) else None
+
+    high, found = 1e3, None
+    while found is None:
+        found = attempt(high)
+        if found is None:
+            high *= 10
+            if high > 1e9:
+                raise ParameterError("hinfinity: no stabilising H-infinity controller up to gamma 1e9")
+    low = 0.0
+    while high - low > tolerance * high:
+        middle = (low + high) / 2
+        result = attempt(middle)
+        if result is None:
+            low = middle
+        else:
+            high, found = middle, result
+    return high, found[0], found[1]
+
