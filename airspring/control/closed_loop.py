@@ -73,8 +73,10 @@ def simulate_closed_loop(model: Any, parameters: Mapping[str, float], road: Any,
     xdot = model.rhs(x, ca.vertcat(z_r, v_r, u), p)
     xcdot = ca.mtimes(ca.DM(controller.a), xc) + ca.mtimes(ca.DM(controller.b), y)
     ode = {"t": t, "x": ca.vertcat(x, xc), "ode": ca.vertcat(xdot, xcdot)}
-    integrator = ca.integrator(f"{model.name}_{controller.name}", "cvodes", ode, grid[0], grid[1:],
-                               {"reltol": reltol, "abstol": abstol, "max_num_steps": 500000})
+    options = {"reltol": reltol, "abstol": abstol, "max_num_steps": 500000}
+    if getattr(road, "integration_step_limit", None):  # a short feature the steps must not stride over
+        options["max_step_size"] = float(road.integration_step_limit)
+    integrator = ca.integrator(f"{model.name}_{controller.name}", "cvodes", ode, grid[0], grid[1:], options)
     x0 = np.concatenate([model.initial_state(float(road.displacement(grid[0]))), np.zeros(controller.n_states)])
     try:
         final = np.array(integrator(x0=x0)["xf"])
