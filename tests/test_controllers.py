@@ -142,3 +142,16 @@ def test_the_skyhook_gain_follows_from_the_valves_force_rate():
     assert controller.d[0, 0] / controller.d[0, 1] == pytest.approx(4000.0 / PLANT.sprung_mass / a_nu, rel=1e-12)
     with pytest.raises(ParameterError, match="sky_damping must be finite and > 0; got -1"):
         skyhook(PLANT, sky_damping=-1.0)
+
+
+def test_the_closed_loop_refuses_a_road_with_jumps_and_a_controller_of_wrong_shape():
+    from airspring.roads import Square
+
+    zero = LinearController.static("zero", ("body_velocity",), [0.0])
+    with pytest.raises(ParameterError, match="road 'square' jumps within \\[0, 2\\] s"):
+        simulate_closed_loop(MODEL, PARAMETERS, Square(amplitude=0.1, frequency=1.0), zero, np.linspace(0, 2, 11))
+    with pytest.raises(ParameterError, match="d must have shape \\(1, 2\\); got \\(1, 1\\)"):
+        LinearController("bad", ("body_velocity", "valve_air_mass_ratio"), np.zeros((0, 0)), np.zeros((0, 2)),
+                         np.zeros((1, 0)), np.zeros((1, 1)))
+    with pytest.raises(ParameterError, match="unknown measurements wheel_force"):
+        LinearController.static("bad", ("wheel_force",), [1.0])
