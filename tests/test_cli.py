@@ -136,6 +136,7 @@ def test_success_exit_code_and_streams(success_run):
     assert completed.stderr.strip() == ""
     assert sorted(p.name for p in out.iterdir()) == [
         "overview.png",
+        "report.html",
         "result.json",
         "sine.csv",
         "sine.png",

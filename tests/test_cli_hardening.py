@@ -682,6 +682,8 @@ def _assert_no_partial_file(out: Path) -> None:
             strict_json(path)
         elif path.suffix == ".csv":
             assert_complete_csv(path, rows=2001)
+        elif path.suffix == ".html":
+            assert path.read_text().endswith("</html>\n"), path
         elif path.suffix == ".png":
             data = path.read_bytes()
             assert data[:8] == b"\x89PNG\r\n\x1a\n" and data.endswith(b"IEND\xaeB`\x82"), path
@@ -699,7 +701,7 @@ def test_sigkill_while_writing_leaves_no_partial_file_and_a_clean_run_no_tempora
     out = tmp_path / "out"
     rng = random.Random(13)
     env = {**environment(), "AIRSPRING_WRITE_PAUSE": "0.5"}
-    outputs = {"result.json", "overview.png"} | {f"{road}.{ext}" for road in ("sine", "square", "sawtooth", "random")
+    outputs = {"result.json", "overview.png", "report.html"} | {f"{road}.{ext}" for road in ("sine", "square", "sawtooth", "random")
                                                   for ext in ("csv", "png")}
     killed_with_temporaries = 0
     for _ in range(3):

@@ -1,4 +1,5 @@
-"""What a run writes into its folder: one CSV and one figure per road, the overview, ``result.json``.
+"""What a run writes into its folder: one CSV and one figure per road, the overview, ``report.html``
+(:mod:`airspring.output.html`), ``result.json``.
 
 Every file is written atomically (:func:`airspring.storage.write_atomic`), and
 ``result.json`` last, so its presence means the run's files are complete.
@@ -28,10 +29,11 @@ from airspring.fit.identification import IdentificationResult
 from airspring.storage import dumps_strict, write_atomic
 
 __all__ = ["write_result", "write_road_csv", "write_figures", "prepare_figures", "write_outputs", "output_names",
-           "output_path", "table_text", "CSV_COLUMNS", "RESULT_NAME", "OVERVIEW_NAME"]
+           "output_path", "write_report_page", "table_text", "CSV_COLUMNS", "RESULT_NAME", "OVERVIEW_NAME", "REPORT_NAME"]
 
 RESULT_NAME = "result.json"
 OVERVIEW_NAME = "overview.png"
+REPORT_NAME = "report.html"  # airspring.output.html
 #: Columns of a road's CSV; the third is ``measured_body_displacement`` for a measured target.
 CSV_COLUMNS = ("time", "road_displacement", "passive_body_displacement", "air_body_displacement",
                "air_body_displacement_collocation", "error")
@@ -39,7 +41,7 @@ CSV_COLUMNS = ("time", "road_displacement", "passive_body_displacement", "air_bo
 
 def output_names(problem: Any) -> list[str]:
     """The files a run of ``problem`` writes into its folder (multistart files aside)."""
-    names = [RESULT_NAME, OVERVIEW_NAME]
+    names = [RESULT_NAME, OVERVIEW_NAME, REPORT_NAME]
     for name in [case.name for case in problem.roads] + [road.name for road in problem.checks]:
         names += [f"{name}.csv", f"{name}.png"]
     return names
@@ -161,6 +163,24 @@ def write_road_figures(folder: Path, checks: Sequence[RoadValidation], converged
             save_figure(_canvas("road").draw(check, converged=converged), path)
 
 
+def write_report_page(folder: Path, document: dict[str, Any], problems: Sequence[str] = ()) -> list[str]:
+    """``report.html`` of the run (:mod:`airspring.output.html`) from ``document`` (the content
+    ``result.json`` is about to get, with ``problems`` among its failures) and the folder's CSVs;
+    written before ``result.json``. A page that cannot be made costs nothing else: returns the
+    failure, one sentence (else nothing)."""
+    from airspring.output.html import report_page
+
+    if problems:
+        document = {**document, "failures": [*document.get("failures", []), *problems]}
+    try:
+        write_atomic(output_path(folder, REPORT_NAME), report_page(folder, document))
+    except OSError:
+        raise
+    except Exception as error:  # the page is not worth the fit: record it, write the rest
+        return [f"report.html could not be written ({type(error).__name__}: {' '.join(str(error).split())})"]
+    return []
+
+
 def write_outputs(
     folder: Path,
     result: IdentificationResult,
@@ -169,7 +189,8 @@ def write_outputs(
     *,
     figures: Any = None,
 ) -> list[str]:
-    """Every file of a run: one CSV and one figure per road, the overview, then ``result.json``.
+    """Every file of a run: one CSV and one figure per road, the overview, ``report.html``, then
+    ``result.json``.
 
     ``figures``: the figures handed to another process (the
     :class:`~airspring.executor.Task` of :func:`write_figures`), waited for after the
@@ -193,6 +214,7 @@ def write_outputs(
         raise
     except Exception as error:  # a figure is not worth the fit: record it, write the rest
         problems.append(f"the figures could not be drawn ({type(error).__name__}: {' '.join(str(error).split())})")
+    problems += write_report_page(folder, document, problems)
     if problems:
         document = {**document, "failures": [*document.get("failures", []), *problems]}
     write_result(output_path(folder, RESULT_NAME), document)
