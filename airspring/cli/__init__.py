@@ -18,6 +18,7 @@ SUBCOMMANDS = {
     "export": ("airspring.cli.export", "write the models, simulators and the identification as CasADi functions "
                "(and FMI 2.0 FMUs with --fmu)"),
     "map": ("airspring.cli.map", "map where the air cars' body transmissibility stays within 1 dB of the passive car's"),
+    "report": ("airspring.cli.report", "write a finished run's report.html again from its result.json and CSVs"),
     "models": ("airspring.cli.models", "list the air-spring elements: built in, and those of installed packages"),
 }
 
