@@ -94,8 +94,8 @@ def test_the_run_writes_a_self_contained_page(run_folder):
     assert page.startswith("<!DOCTYPE html>") and page.rstrip().endswith("</html>")
     lowered = page.lower()
     for reference in ("<script", "<link", "<img", "<iframe", "@import"):
-        assert reference not in lowered, reference  # nothing is loaded at view time
-    assert re.findall(r'(?:src|href)\s*=\s*"(?!#)|url\((?!#)', lowered) == []  # references within the page only
+        assert reference not in lowered, reference  # nothing is loaded at view time (the PNGs are traces here)
+    assert re.findall(r'(?:src|href)\s*=\s*"(?!#|data:)|url\((?!#)', lowered) == []  # within the page only
     assert 'href="#' in lowered or "url(#" in lowered  # (which there are: the figures' clip paths)
     document = json.loads((run_folder / "result.json").read_text())
     assert page.count("<svg") == len(document["roads"]) + len(document["checks"])  # one zoomable trace per road
@@ -167,3 +167,22 @@ def test_chromium_screenshot_of_the_page_is_not_blank(run_folder, chromium, tmp_
     blank = tmp_path / "blank.html"  # and a blank page would be told apart
     blank.write_text("<!DOCTYPE html><html><body></body></html>")
     assert _inked(chromium, blank, tmp_path / "blank.png") < 0.01
+
+
+def test_a_full_car_document_gives_its_axles_corners_and_outputs(tmp_path):
+    """The full car's result.json nests the design by axle and the errors by output."""
+    from airspring.output.html import report_page
+
+    document = {"problem": {"title": "car", "source": "c.toml", "horizon": 1.0, "suspensions": {"front": "gensys"}},
+                "success": True, "status": "Solve_Succeeded", "objective": 0.25,
+                "design": {"front": {"bag_height": 0.5}}, "bounds": {"front": {"bag_height": [0.1, 0.5]}},
+                "design_units": {"bag_height": "m"}, "at_bounds": {"bag_height_front": "upper"},
+                "roads": [{"name": "sine", "nrmse": {"body_heave": 0.125, "body_roll": 0.375},
+                           "validation": {"nrmse": {"body_heave": 0.126, "body_roll": 0.376}}}],
+                "static_load": {"front_left": {"carried_force": 1000.0, "ratio": 2.0}},
+                "versions": {"casadi": "9.9"}}
+    page = report_page(tmp_path, document)
+    assert "<td class=name>front: bag_height</td><td>0.5</td><td>m</td><td>0.1</td><td>0.5</td>" in page
+    assert '<span class="bound">upper</span>' in page and "model front gensys" in page
+    assert "<td class=name>body_roll</td><td></td><td></td><td>0.375</td>" in page and ">0.376<" in page
+    assert "front left: carried force" in page and "2.500000e-01" in page and ">9.9<" in page

@@ -251,7 +251,9 @@ def road_figure(fit: Any, check: Any = None, *, converged: bool = True) -> Any:
 
 
 def write_full_car_outputs(folder: Path, result: Any, checks: Sequence[Any], document: dict[str, Any]) -> list[str]:
-    """The figures (``<road>.png``), then ``result.json`` (last, atomically); returns what failed."""
+    """The figures (``<road>.png``), ``report.html``, then ``result.json`` (last, atomically); returns
+    what failed."""
+    from airspring.output.files import write_report_page
     from airspring.output.plots import save_figure
 
     folder = Path(folder)
@@ -263,6 +265,7 @@ def write_full_car_outputs(folder: Path, result: Any, checks: Sequence[Any], doc
             save_figure(road_figure(fit, by_name.get(fit.name), converged=result.success), folder / f"{fit.name}.png")
         except Exception as error:  # a figure never costs the result
             failed.append(f"figure of road {fit.name!r} failed: {type(error).__name__}: {error}")
+    failed += write_report_page(folder, document, failed)  # report.html, from the same document
     document["failures"] = [*document.get("failures", []), *failed]
     write_atomic(folder / "result.json", dumps_strict(document))
     return failed

@@ -24,6 +24,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from airspring.executor import Executor
+from airspring.output.files import write_report_page
 from airspring.pipeline import EXIT_NOT_CONVERGED, EXIT_SUCCESS
 from airspring.rig.compare import compare_models, comparison_text
 from airspring.rig.loops import finish_loop, loop_axes
@@ -79,6 +80,8 @@ def run_comparison(problem: RigProblem, folder: Path, *, say: Callable[[str], No
     write_atomic(folder / "result.json", dumps_strict(document))
     for index, record in enumerate(problem.records):
         save_figure(comparison_figure(record, entries, index), folder / f"compare_{record.name}.png")
+    for failure in write_report_page(folder, document):  # report.html: the tables and the figures
+        printer(f"warning: {failure}")
     say(comparison_text(entries))
     failed = [e for e in entries if e["rank"] is None]
     for entry in failed:

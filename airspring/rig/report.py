@@ -25,6 +25,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from airspring.errors import AirspringError
+from airspring.output.files import write_report_page
 from airspring.physics.rig import build_rig_model
 from airspring.physics.springs.base import AirSpring
 from airspring.physics.springs.gensys import Gensys
@@ -181,6 +182,7 @@ def run_rig_problem(path: str | Path, out_dir: str | Path, *, quiet: bool = Fals
     write_atomic(folder / "result.json", dumps_strict(document))
     for record, fitted in zip(problem.records, fitted_forces(solution)):
         save_figure(loop_figure(record, fitted, converged=solution.success), folder / f"loop_{record.name}.png")
+    failures += write_report_page(folder, document)  # report.html: the tables and the loops
     for name, entry in document["records"].items():
         say(f"  {name}: force RMS error {entry['force_rms_error']:.4g} N of RMS {entry['force_rms']:.4g} N")
     if analysis is not None:
