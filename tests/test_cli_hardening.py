@@ -14,6 +14,7 @@ import json
 import math
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -571,9 +572,9 @@ def test_stale_temporaries_of_own_outputs_only_are_removed(tmp_path):
     problem_file = tmp_path / "p.toml"
     problem_file.write_text(SHORT + RANDOM_CHECK)
     names = output_names(load_problem(str(problem_file)))
-    assert sorted(names) == sorted(["result.json", "overview.png", "sine.csv", "sine.png", "square.csv", "square.png",
+    assert sorted(names) == sorted(["result.json", "overview.png", "report.html", "sine.csv", "sine.png", "square.csv", "square.png",
                                     "random.csv", "random.png"])
-    own = [".sine.csv.k2j_3.tmp", ".result.json.abc.tmp", ".random.png.x.tmp", ".overview.png.1.tmp"]
+    own = [".sine.csv.k2j_3.tmp", ".result.json.abc.tmp", ".random.png.x.tmp", ".overview.png.1.tmp", ".report.html.q.tmp"]
     foreign = [".sine.csv.tmp", ".other.csv.abc.tmp", "sine.csv", ".result.json.abc.tmp.bak", "x.tmp", ".sine.csvX.a.tmp"]
     for name in own + foreign:
         (tmp_path / name).write_text("x")
@@ -772,8 +773,12 @@ def test_a_run_with_a_helper_writes_the_files_of_a_run_without(tmp_path):
     assert names == sorted(p.name for p in folders[True].iterdir())
     assert {"overview.png", "random.png", "sine.png", "square.png", "result.json"} <= set(names)
     for name in names:
-        if name != "result.json":
+        if name == "report.html":  # the same page but its timings
+            pages = [re.sub(r"<p>Timing: [^<]*</p>", "", (folders[h] / name).read_text()) for h in (True, False)]
+            assert pages[0] == pages[1] and "<svg" in pages[0]
+        elif name != "result.json":
             assert (folders[True] / name).read_bytes() == (folders[False] / name).read_bytes(), name
+
     def untimed(value):
         if isinstance(value, dict):
             return {k: untimed(v) for k, v in value.items() if k not in ("timing", "seconds", "function_seconds")}
