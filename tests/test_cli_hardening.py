@@ -14,6 +14,7 @@ import json
 import math
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -571,9 +572,9 @@ def test_stale_temporaries_of_own_outputs_only_are_removed(tmp_path):
     problem_file = tmp_path / "p.toml"
     problem_file.write_text(SHORT + RANDOM_CHECK)
     names = output_names(load_problem(str(problem_file)))
-    assert sorted(names) == sorted(["result.json", "overview.png", "sine.csv", "sine.png", "square.csv", "square.png",
+    assert sorted(names) == sorted(["result.json", "overview.png", "report.html", "sine.csv", "sine.png", "square.csv", "square.png",
                                     "random.csv", "random.png"])
-    own = [".sine.csv.k2j_3.tmp", ".result.json.abc.tmp", ".random.png.x.tmp", ".overview.png.1.tmp"]
+    own = [".sine.csv.k2j_3.tmp", ".result.json.abc.tmp", ".random.png.x.tmp", ".overview.png.1.tmp", ".report.html.q.tmp"]
     foreign = [".sine.csv.tmp", ".other.csv.abc.tmp", "sine.csv", ".result.json.abc.tmp.bak", "x.tmp", ".sine.csvX.a.tmp"]
     for name in own + foreign:
         (tmp_path / name).write_text("x")
@@ -682,6 +683,8 @@ def _assert_no_partial_file(out: Path) -> None:
             strict_json(path)
         elif path.suffix == ".csv":
             assert_complete_csv(path, rows=2001)
+        elif path.suffix == ".html":
+            assert path.read_text().endswith("</html>\n"), path
         elif path.suffix == ".png":
             data = path.read_bytes()
             assert data[:8] == b"\x89PNG\r\n\x1a\n" and data.endswith(b"IEND\xaeB`\x82"), path
@@ -699,7 +702,7 @@ def test_sigkill_while_writing_leaves_no_partial_file_and_a_clean_run_no_tempora
     out = tmp_path / "out"
     rng = random.Random(13)
     env = {**environment(), "AIRSPRING_WRITE_PAUSE": "0.5"}
-    outputs = {"result.json", "overview.png"} | {f"{road}.{ext}" for road in ("sine", "square", "sawtooth", "random")
+    outputs = {"result.json", "overview.png", "report.html"} | {f"{road}.{ext}" for road in ("sine", "square", "sawtooth", "random")
                                                   for ext in ("csv", "png")}
     killed_with_temporaries = 0
     for _ in range(3):
@@ -770,8 +773,12 @@ def test_a_run_with_a_helper_writes_the_files_of_a_run_without(tmp_path):
     assert names == sorted(p.name for p in folders[True].iterdir())
     assert {"overview.png", "random.png", "sine.png", "square.png", "result.json"} <= set(names)
     for name in names:
-        if name != "result.json":
+        if name == "report.html":  # the same page but its timings
+            pages = [re.sub(r"<p>Timing: [^<]*</p>", "", (folders[h] / name).read_text()) for h in (True, False)]
+            assert pages[0] == pages[1] and "<svg" in pages[0]
+        elif name != "result.json":
             assert (folders[True] / name).read_bytes() == (folders[False] / name).read_bytes(), name
+
     def untimed(value):
         if isinstance(value, dict):
             return {k: untimed(v) for k, v in value.items() if k not in ("timing", "seconds", "function_seconds")}
