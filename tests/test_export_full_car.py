@@ -75,7 +75,9 @@ def test_manifest_lists_the_simulators_and_the_identification(folder, problem):
     assert manifest["problem"]["model"] == "full_car" and manifest["problem"]["checks"] == ["random"]
     assert "c_code" not in manifest  # CasADi generates no C for CVODES or Ipopt
     group = read_manifest(folder / FULL_CAR_GROUP)
-    assert {"full_car_passive_rhs", "full_car_gensys_rhs"} <= set(group["functions"])
+    # the problem's exact kinematics: the model functions are the exact-rotation cars the simulators integrate
+    assert {"full_car_passive_exact_kinematics_rhs", "full_car_gensys_exact_kinematics_rhs"} <= set(group["functions"])
+    assert not any(name == "full_car_gensys_rhs" for name in group["functions"])
     assert (folder / FULL_CAR_GROUP / "airspring_full_car.c").is_file()
 
     passive, air = full_car_models(problem, smoothing="exact")
@@ -246,7 +248,7 @@ def test_command_line_exports_a_full_car_problem(tmp_path, capsys):
     entry = manifest["functions"]["full_car_passive_simulate_sine"]
     assert entry["outputs"][0]["shape"] == [1, int(round(4.0 / 0.02)) + 1]
     assert not list(out.rglob("*.c"))  # --no-c: not even the full_car/ group's model functions
-    assert read_manifest(out / FULL_CAR_GROUP)["functions"]["full_car_gensys_rhs"]["c_code"] is None
+    assert read_manifest(out / FULL_CAR_GROUP)["functions"]["full_car_gensys_exact_kinematics_rhs"]["c_code"] is None
     assert "full_car_identify" not in capsys.readouterr().out
 
 
@@ -269,3 +271,26 @@ def test_docs_example_runs_without_airspring(folder, problem, identified, tmp_pa
     first, second = run.stdout.strip().splitlines()
     assert first == f"({len(full_car_models(problem)[1].states)}, {int(round(HORIZON / 0.005)) + 1}) True"
     assert float(second.rsplit(" ", 1)[1]) == pytest.approx(identified.fun, rel=1e-9)
+
+
+def test_model_functions_have_the_problems_kinematics(folder, problem):
+    """The full_car/ group's right-hand side is the exact-kinematics car's, not the small-angle one's: at a
+    state with 0.2 rad of roll the two differ, and the exported one equals build_full_car(kinematics="exact")
+    to rounding (the same expressions, saved and loaded)."""
+    from airspring.physics.full_car import build_full_car, full_car_parameters
+
+    group = load_export(folder / FULL_CAR_GROUP)
+    exported = group["full_car_gensys_exact_kinematics_rhs"]
+    exact = build_full_car(problem.vehicle, front="gensys", rear="gensys", kinematics="exact")
+    small = build_full_car(problem.vehicle, front="gensys", rear="gensys")
+    designs = problem.initial_designs
+    state = np.zeros(exact.n_states)
+    state[exact.state_index("body_roll")] = 0.2
+    state[exact.state_index("body_pitch_rate")] = 0.5
+    values = full_car_parameters(problem.vehicle, front="gensys", rear="gensys", designs=designs, kinematics="exact")
+    rate = np.array(exported(state, np.zeros(8), exact.parameter_vector(values))).ravel()
+    np.testing.assert_allclose(rate, np.array(exact.rhs(state, np.zeros(8), exact.parameter_vector(values))).ravel(),
+                               rtol=1e-14, atol=1e-12)  # the same expressions: rounding
+    small_values = full_car_parameters(problem.vehicle, front="gensys", rear="gensys", designs=designs)
+    other = np.array(small.rhs(state, np.zeros(8), small.parameter_vector(small_values))).ravel()
+    assert np.max(np.abs(rate - other)) > 1.0  # the rotation matters at 0.2 rad

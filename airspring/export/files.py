@@ -248,7 +248,10 @@ def _write_full_car_group(
     for stale in group.glob("*.partial"):
         stale.unlink(missing_ok=True)
     (group / MANIFEST_NAME).unlink(missing_ok=True)
-    exported = full_car_functions(problem.constants, eps=float(problem.eps_schedule[-1]), springs=_spring_names(problem))
+    # a full-car problem's own body kinematics (its simulators' and identification's); a quarter car's: small angles
+    kinematics = problem.kinematics if is_full_car(problem) else "small_angle"
+    exported = full_car_functions(problem.constants, eps=float(problem.eps_schedule[-1]), springs=_spring_names(problem),
+                                  kinematics=kinematics)
     functions, c_record = _write_functions(group, exported, c_code, FULL_CAR_C_BASENAME, say)
     manifest: dict[str, Any] = {
         **_header(),

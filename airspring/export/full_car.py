@@ -14,6 +14,10 @@ section 8). For each, as for the quarter cars
 * ``<car>_jump(x, jump_size, p) -> x_plus``, ``jump_size`` the four corners'
   road jumps in corner order (front_left, front_right, rear_left, rear_right).
 
+The body kinematics are a full-car problem's own (``kinematics = "exact"``: the names end in
+``_exact_kinematics``, and ``p`` ends with ``yaw_inertia``); a quarter-car problem's export has
+the small-angle cars.
+
 ``u`` is each corner's road displacement and rate; ``p`` the model's parameters
 (:func:`~airspring.physics.full_car.full_car_parameters` orders them); the
 elements of ``x``, ``u``, ``p`` and every output are named, with units and
@@ -31,25 +35,32 @@ from airspring.physics.springs.registry import BUILT_IN, element_class
 __all__ = ["full_car_kinds", "full_car_functions"]
 
 
-def full_car_kinds(springs: Sequence[str] = BUILT_IN) -> dict[str, tuple[str, str]]:
-    """The exported full cars: name -> (suspension of both axles, description)."""
-    kinds = {f"full_car_{PASSIVE}": (PASSIVE, "passive full car (Table 2 springs and dampers)")}
+def full_car_kinds(springs: Sequence[str] = BUILT_IN, kinematics: str = "small_angle") -> dict[str, tuple[str, str]]:
+    """The exported full cars: name -> (suspension of both axles, description). With exact
+    kinematics the names end in ``_exact_kinematics`` (as the models' names do)."""
+    suffix, body = ("_exact_kinematics", "; pitch and roll as exact rotations") if kinematics == "exact" else ("", "")
+    kinds = {f"full_car_{PASSIVE}{suffix}": (PASSIVE, f"passive full car (Table 2 springs and dampers{body})")}
     for name in dict.fromkeys((*BUILT_IN, *springs)):
-        kinds[f"full_car_{name}"] = (name, f"full car with a {name} air spring per corner ({element_class(name).title}; "
-                                           "design per axle)")
+        kinds[f"full_car_{name}{suffix}"] = (name, f"full car with a {name} air spring per corner "
+                                                   f"({element_class(name).title}; design per axle{body})")
     return kinds
 
 
-def full_car_functions(constants: Mapping[str, float], *, eps: float, springs: Sequence[str] = BUILT_IN) -> list[Exported]:
+def full_car_functions(constants: Mapping[str, float], *, eps: float, springs: Sequence[str] = BUILT_IN,
+                       kinematics: str = "small_angle") -> list[Exported]:
     """Right-hand side, outputs (exact and smooth) and jump map of the passive full car and of the
-    full car on each element of ``springs`` (and on every built-in one; module notes)."""
+    full car on each element of ``springs`` (and on every built-in one; module notes), in the body
+    ``kinematics`` (:func:`airspring.physics.full_car.build_full_car`; "exact" adds the parameter
+    ``yaw_inertia``)."""
     result = []
-    for car, (kind, title) in full_car_kinds(springs).items():
-        exact = build_full_car(front=kind, rear=kind, constants=constants, smoothing="exact", eps=eps)
-        smooth = build_full_car(front=kind, rear=kind, constants=constants, smoothing="smooth", eps=eps)
+    for car, (kind, title) in full_car_kinds(springs, kinematics).items():
+        exact = build_full_car(front=kind, rear=kind, constants=constants, smoothing="exact", eps=eps,
+                               kinematics=kinematics)
+        smooth = build_full_car(front=kind, rear=kind, constants=constants, smoothing="smooth", eps=eps,
+                                kinematics=kinematics)
         jumps = [element(f"jump_size_{c}", "m", f"Road jump z_r(t+) - z_r(t-) under the {c.replace('_', '-')} wheel")
                  for c in CORNERS]
-        settings = {"front": kind, "rear": kind, "corners": list(CORNERS)}
+        settings = {"front": kind, "rear": kind, "corners": list(CORNERS), "kinematics": kinematics}
         if kind != PASSIVE:
             settings["constants"] = dict(constants)
         result += car_functions(
