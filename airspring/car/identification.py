@@ -36,7 +36,7 @@ from airspring.fit.identification import identify
 from airspring.fit.result import FitResult, SegmentFit, fit_result, term_fit
 from airspring.fit.transcription import Transcription
 from airspring.numerics import sample_grid
-from airspring.physics.full_car import build_full_car
+from airspring.physics.full_car import axle_of, build_full_car
 from airspring.physics.model import Model
 from airspring.problem.loader import load_problem
 
@@ -81,7 +81,7 @@ def seed_designs(problem: FullCarProblem, seed: Any) -> dict[str, dict[str, floa
                            f"corner, or a quarter-car result; got {type(seed).__name__}")
     places = (*problem.positions, *problem.air_axles)
     if any(p in seed for p in places):
-        per_position = {p: seed.get(p, seed.get(p.split("_")[0])) for p in problem.positions}
+        per_position = {p: seed.get(p, seed.get(axle_of(p))) for p in problem.positions}
     else:
         per_position = dict.fromkeys(problem.positions, seed)
     result = {}
@@ -100,7 +100,7 @@ def seed_designs(problem: FullCarProblem, seed: Any) -> dict[str, dict[str, floa
             low, high = space.lower[name], space.upper[name]
             if not (math.isfinite(value) and low <= value <= high):
                 raise ProblemError(f"seed {name} of the {where} must be within [{low:g}, {high:g}] "
-                                   f"(design.{position.split('_')[0]}.{name} in {problem.source}); got {value!r}")
+                                   f"(design.{axle_of(position)}.{name} in {problem.source}); got {value!r}")
         result[position] = {n: float(design[n]) for n in space.names}
     return result
 

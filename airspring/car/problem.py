@@ -35,7 +35,7 @@ from typing import Any, ClassVar
 from airspring.car.roads import car_road
 from airspring.car.size import check_full_car_size
 from airspring.errors import AirspringError, ProblemError
-from airspring.physics.full_car import CORNERS, KINEMATICS, PASSIVE, axle_springs, design_positions
+from airspring.physics.full_car import CORNERS, KINEMATICS, PASSIVE, axle_of, axle_springs, design_positions
 from airspring.physics.springs.base import AirSpring
 from airspring.physics.springs.registry import DEFAULT, element_class, names
 from airspring.problem.data import data_path, resolve_data
@@ -212,11 +212,11 @@ class FullCarProblem:
 
     def spring_at(self, position: str) -> AirSpring:
         """The element of a design position (an axle or a corner)."""
-        return self._springs[position.split("_")[0]]
+        return self._springs[axle_of(position)]
 
     def corners_of(self, position: str) -> tuple[str, ...]:
         """The corners a design position sets: both of an axle's, or the corner itself."""
-        return tuple(c for c in CORNERS if c == position or c.split("_")[0] == position)
+        return tuple(c for c in CORNERS if position in (c, axle_of(c)))
 
     def corner_masses(self) -> dict[str, float]:
         """The body mass each corner carries at rest (kg): the lever rule between the axles (the
@@ -226,7 +226,7 @@ class FullCarProblem:
         l1, l2 = float(self.vehicle.front_axle_distance), float(self.vehicle.rear_axle_distance)
         mass = float(self.vehicle.sprung_mass)
         share = {"front": l2 / (l1 + l2) / 2, "rear": l1 / (l1 + l2) / 2}
-        return {c: mass * share[c.split("_")[0]] for c in CORNERS}
+        return {c: mass * share[axle_of(c)] for c in CORNERS}
 
     def position_mass(self, position: str) -> float:
         """The body mass one corner of a design position carries at rest (each of an axle's two corners
@@ -257,10 +257,9 @@ class FullCarProblem:
         if "eps_schedule" in changes:
             changes["smoothing"] = {"eps": tuple(changes.pop("eps_schedule"))}
         if changes.get("symmetric", self.symmetric) != self.symmetric and "designs" not in changes:
-            # the same boxes, per corner (an axle's for each of its corners) or per axle (its left corner's)
-            by_axle = {p.split("_")[0]: space for p, space in self.designs.items()}
-            changes["designs"] = by_axle if changes["symmetric"] else {
-                c: by_axle[c.split("_")[0]] for c in CORNERS if c.split("_")[0] in by_axle}
+            # the same boxes, per axle (one of its corners') or per corner (its axle's)
+            by_axle = {axle_of(p): space for p, space in self.designs.items()}
+            changes["designs"] = by_axle if changes["symmetric"] else corner_spaces(by_axle)
         for name in _SETTINGS:
             value = changes.get(name)
             if isinstance(value, Mapping):
@@ -382,6 +381,11 @@ def _roads(entries: Any, key: str, defaults: Mapping[str, Any], wheelbase: float
     return result
 
 
+def corner_spaces(axle_spaces: Mapping[str, DesignSpace]) -> dict[str, DesignSpace]:
+    """Four corner designs from one per air axle: each corner starts from, and is bounded by, its axle's."""
+    return {c: axle_spaces[axle_of(c)] for c in CORNERS if axle_of(c) in axle_spaces}
+
+
 def _design_space(table: Mapping[str, Any], axle: str, scaling: str, source: str,
                   spring: type[AirSpring]) -> DesignSpace:
     return DesignSpace.from_table(table, scaling=scaling, source=source, prefix=f"design.{axle}",
@@ -459,9 +463,7 @@ def load_full_car_problem(path: str | Path | None = None) -> FullCarProblem:
     symmetric = values["design"]["symmetric"]
     axle_designs = {a: _design_space(values["design"][a], a, values["design"]["scaling"], source, classes[a])
                     for a in FULL_CAR_AXLES if suspensions[a] != PASSIVE}
-    # four corner designs: each corner starts from, and is bounded by, its axle's table
-    designs = axle_designs if symmetric else {c: axle_designs[c.split("_")[0]] for c in CORNERS
-                                              if c.split("_")[0] in axle_designs}
+    designs = axle_designs if symmetric else corner_spaces(axle_designs)
     problem = FullCarProblem(
         vehicle=vehicle,
         constants=constants,

@@ -123,6 +123,7 @@ __all__ = [
     "FullCarModel",
     "build_full_car",
     "corner_geometry",
+    "axle_of",
     "design_position",
     "design_positions",
     "full_car_parameters",
@@ -147,14 +148,15 @@ MOTIONS = ("heave", "pitch", "roll", "wheel_hop")
 KINEMATICS = ("small_angle", "exact")
 
 
-def _axle(corner: str) -> str:
-    return corner.split("_")[0]
+def axle_of(position: str) -> str:
+    """The axle of a corner or of a design position (``rear_left`` -> ``rear``, ``front`` -> ``front``)."""
+    return position.split("_")[0]
 
 
 def design_position(corner: str, symmetric: bool = True) -> str:
     """Where a corner's design comes from: its axle (left equals right) or, with ``symmetric``
     False, the corner itself (four independent corner designs)."""
-    return _axle(corner) if symmetric else corner
+    return axle_of(corner) if symmetric else corner
 
 
 def design_positions(springs: Mapping[str, AirSpring | None], symmetric: bool = True) -> tuple[str, ...]:
@@ -162,7 +164,7 @@ def design_positions(springs: Mapping[str, AirSpring | None], symmetric: bool = 
     or, with ``symmetric`` False, the air corners (``front_left``, ..., ``rear_right``)."""
     if symmetric:
         return tuple(a for a in FULL_CAR_AXLES if springs[a] is not None)
-    return tuple(c for c in CORNERS if springs[_axle(c)] is not None)
+    return tuple(c for c in CORNERS if springs[axle_of(c)] is not None)
 
 
 @dataclass(frozen=True, eq=False)
@@ -282,9 +284,9 @@ def _parameter_names(springs: Mapping[str, AirSpring | None], parametrisation: s
     names = [*FULL_CAR_BODY_PARAMETERS]
     names += [f"{n}_{c}" for c in CORNERS for n in FULL_CAR_CORNER_PARAMETERS]
     names += list(FULL_CAR_NONLINEARITIES)
-    names += [f"{n}_{c}" for c in CORNERS if springs[_axle(c)] is None for n in FULL_CAR_PASSIVE_PARAMETERS]
+    names += [f"{n}_{c}" for c in CORNERS if springs[axle_of(c)] is None for n in FULL_CAR_PASSIVE_PARAMETERS]
     names += [f"{n}_{position}" for position in design_positions(springs, symmetric)
-              for n in _own_parameters(springs[_axle(position)], parametrisation)]
+              for n in _own_parameters(springs[axle_of(position)], parametrisation)]
     return tuple(names)
 
 
@@ -360,7 +362,7 @@ def build_full_car(
     _check_parametrisation(parametrisation)
     _check_kinematics(kinematics)
 
-    internal = tuple(f"{n}_{c}" for c in CORNERS if springs[_axle(c)] is not None for n in springs[_axle(c)].states)
+    internal = tuple(f"{n}_{c}" for c in CORNERS if springs[axle_of(c)] is not None for n in springs[axle_of(c)].states)
     state_names = (*FULL_CAR_STATES, *internal)
     parameter_names = _parameter_names(springs, parametrisation, symmetric) + _kinematic_parameters(kinematics)
     x, xs = symbols(state_names)
@@ -377,7 +379,7 @@ def build_full_car(
     positions = ca.vertcat(heave, pitch, roll)
     rates = ca.vertcat(heave_rate, pitch_rate, roll_rate)
     for corner in CORNERS:
-        spring = springs[_axle(corner)]
+        spring = springs[axle_of(corner)]
         x_i, y_i = corner_geometry(ps, corner)
         body_point = corner_height(heave, pitch, roll, x_i, y_i, kinematics)  # z_bi
         if kinematics == "exact":
@@ -546,8 +548,8 @@ def full_car_parameters(
     for n in FULL_CAR_NONLINEARITIES:
         values[n] = float(vehicle.nonlinearity[n.replace("_nonlinearity", "")])
     for position in design_positions(springs, symmetric):
-        spring = springs[_axle(position)]
-        given = designs.get(position, designs.get(_axle(position)))
+        spring = springs[axle_of(position)]
+        given = designs.get(position, designs.get(axle_of(position)))
         if given is None:
             raise ParameterError(f"the {position.replace('_', ' ')} {'axle' if symmetric else 'corner'} is "
                                  f"{spring.name}: designs must give its design parameters "
