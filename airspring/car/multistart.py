@@ -2,7 +2,7 @@
 
 The one multistart engine (:func:`airspring.fit.multistart.multistart`) runs
 the full car as it runs the quarter car; this module is the full car's
-:class:`~airspring.fit.multistart.FitKind`. Its box is every design
+:class:`~airspring.fit.kinds.FitKind`. Its box is every design
 position's box (``problem.designs``, in their order), so a start is a flat
 design named ``<param>_<position>`` (``problem.design_names``) and a point of
 the scaled box ``[0, 1]^n`` is cut into the positions' coordinates; a start is
@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from airspring.errors import ProblemError
-from airspring.fit.multistart import FitKind
+from airspring.fit.kinds import FitKind
 
 if TYPE_CHECKING:
     from airspring.car.problem import FullCarProblem

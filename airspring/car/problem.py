@@ -140,7 +140,7 @@ class FullCarProblem:
     #: None: the ``[design]`` initial guesses.
     seed_problem: Path | None = None
     #: How the one multistart engine draws, solves and tells apart full-car starts
-    #: (:func:`airspring.fit.multistart.fit_kind` imports it where a start runs).
+    #: (:func:`airspring.fit.kinds.fit_kind` imports it where a start runs).
     fit_kind_path: ClassVar[str] = "airspring.car.multistart:FULL_CAR"
     symmetric: bool = True
     static_load: bool = False

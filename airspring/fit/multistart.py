@@ -14,9 +14,10 @@ best start of each of the best clusters is then refined by the full
 identification (final mesh, every smoothing width), and the best refined
 optimum is the answer.
 
-What is fitted is a problem's *kind* (:func:`fit_kind`): a small object that says
-how a start is drawn from the box, solved, and described (:class:`QuarterCarFit`
-here, the full car's :class:`airspring.car.multistart.FullCarFit`), so both cars
+What is fitted is a problem's *kind* (:func:`airspring.fit.kinds.fit_kind`): a small object
+that says how a start is drawn from the box, solved, and described (the quarter car's
+:class:`~airspring.fit.kinds.QuarterCarFit`, the full car's
+:class:`airspring.car.multistart.FullCarFit`), so both cars
 share this one engine: the same exploration, accounting, clustering, refinement,
 files and resume.
 
@@ -36,7 +37,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import importlib
 import json
 import signal
 import time
@@ -48,16 +48,13 @@ from typing import Any
 import numpy as np
 
 from airspring.errors import AirspringError
-from airspring.fit.identification import IdentificationResult, identify
+from airspring.fit.identification import IdentificationResult
+from airspring.fit.kinds import fit_kind
 from airspring.fit.workers import check_scheduler, run_tasks
 from airspring.problem.problem import Problem
 from airspring.storage import NOTE_SUFFIX, dumps_strict, loads_strict, remove_stale_temporaries, write_atomic
 
 __all__ = [
-    "FitKind",
-    "QuarterCarFit",
-    "QUARTER_CAR",
-    "fit_kind",
     "latin_hypercube",
     "start_designs",
     "exploration_problem",
@@ -86,93 +83,6 @@ def latin_hypercube(count: int, dimension: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     strata = np.array([rng.permutation(count) for _ in range(dimension)]).T
     return (strata + rng.random((count, dimension))) / count
-
-
-class FitKind:
-    """What a multistart fits and how it describes a start: the problem's box (a flat design,
-    ``name -> value``), one solve from a design, and what a result is told apart by. Subclasses
-    are stateless and defined at module level, so that they travel to worker processes."""
-
-    #: Recorded nowhere the quarter car's files would change; names the kind in messages.
-    name = "problem"
-
-    def initial(self, problem: Any) -> dict[str, float]:
-        """The problem's own start."""
-        raise NotImplementedError
-
-    def dimension(self, problem: Any) -> int:
-        """Design parameters in the box."""
-        raise NotImplementedError
-
-    def from_unit(self, problem: Any, point: np.ndarray) -> dict[str, float]:
-        """The design at a point of the scaled box ``[0, 1]^dimension``."""
-        raise NotImplementedError
-
-    def to_unit(self, problem: Any, design: dict[str, float]) -> np.ndarray:
-        """A design's point in the scaled box."""
-        raise NotImplementedError
-
-    def solve(self, problem: Any, design: dict[str, float]) -> Any:
-        """One identification of ``problem`` from ``design`` (a :class:`~airspring.fit.result.FitResult`)."""
-        raise NotImplementedError
-
-    def design(self, result: Any) -> dict[str, float]:
-        """A result's design, with the names of :meth:`initial`."""
-        raise NotImplementedError
-
-    def coefficients(self, result: Any) -> dict[str, float]:
-        """What the response sees of a result's design (positive numbers): starts are clustered by their logs."""
-        raise NotImplementedError
-
-    def nrmse(self, result: Any) -> dict[str, float]:
-        """The NRMSE of a result, per road (and output)."""
-        return {fit.name: fit.nrmse for fit in result.roads}
-
-
-class QuarterCarFit(FitKind):
-    """The quarter car's multistart: its six design parameters, :func:`airspring.fit.identification.identify`,
-    the element's invariants (GENSYS's four coefficients)."""
-
-    name = "quarter_car"
-
-    def initial(self, problem: Problem) -> dict[str, float]:
-        return dict(problem.design.initial)
-
-    def dimension(self, problem: Problem) -> int:
-        return len(problem.design.names)
-
-    def from_unit(self, problem: Problem, point: np.ndarray) -> dict[str, float]:
-        return {n: float(v) for n, v in problem.design.from_unit(point).items()}
-
-    def to_unit(self, problem: Problem, design: dict[str, float]) -> np.ndarray:
-        return np.asarray(problem.design.to_unit(design), dtype=float)
-
-    def solve(self, problem: Problem, design: dict[str, float]) -> IdentificationResult:
-        return identify(problem, initial_design=design)
-
-    def design(self, result: IdentificationResult) -> dict[str, float]:
-        return dict(result.design)
-
-    def coefficients(self, result: IdentificationResult) -> dict[str, float]:
-        return {n: float(v) for n, v in result.problem.spring.invariants(result.design).items()}
-
-
-QUARTER_CAR = QuarterCarFit()
-
-
-def fit_kind(problem: Any) -> FitKind:
-    """The kind of ``problem``: the one its class names in ``fit_kind_path`` (``"module:object"``, as an
-    entry point names an element: the full car's ``airspring.car.multistart:FULL_CAR``), imported on
-    first use in whichever process runs a start, else the quarter car's."""
-    path = getattr(type(problem), "fit_kind_path", None)
-    if path is None:
-        return QUARTER_CAR
-    module, _, name = path.partition(":")
-    kind = getattr(importlib.import_module(module), name)
-    if not isinstance(kind, FitKind):
-        raise AirspringError(f"{type(problem).__name__}.fit_kind_path = {path!r} must name a FitKind; "
-                             f"got {type(kind).__name__}")
-    return kind
 
 
 def start_designs(problem: Problem, starts: int, seed: int) -> list[dict[str, float]]:
